@@ -1,0 +1,51 @@
+"""optdesign: optimal measurement poses for the geometric calibration of serial robots.
+
+Quick start::
+
+    import optdesign
+    res = optdesign.design("paper-6dof")          # a shipped example robot
+    print(res.status, res.evaluation.d_efficiency)
+    res.plan.to_csv("plan.csv")
+
+``import optdesign`` imports numpy only; casadi and cvxpy are imported by the
+methods that need them, when they run.
+"""
+
+from __future__ import annotations
+
+from .criteria import Bounds
+from .design import design
+from .errors import (InvalidInputError, NotIdentifiableError, OptdesignError, PlanError,
+                     RobotFileError, SolverError)
+from .evaluation import Evaluation, evaluate
+from .models import KinematicModel, PlanarModel
+from .plan import Plan, load_plan
+from .result import STATUSES, Result
+from .robots import list_examples, load_example, load_robot
+from .solvers import available_methods
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "__version__",
+    "design",
+    "evaluate",
+    "available_methods",
+    "Result",
+    "STATUSES",
+    "Evaluation",
+    "Bounds",
+    "Plan",
+    "load_plan",
+    "load_robot",
+    "load_example",
+    "list_examples",
+    "KinematicModel",
+    "PlanarModel",
+    "OptdesignError",
+    "InvalidInputError",
+    "RobotFileError",
+    "PlanError",
+    "NotIdentifiableError",
+    "SolverError",
+]

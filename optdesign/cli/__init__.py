@@ -1,0 +1,74 @@
+"""The ``optdesign`` command line.
+
+One module per command under :mod:`optdesign.cli`; each defines ``HELP``,
+``EXAMPLE``, ``add_arguments(parser)`` and ``run(args) -> int``. Data go to
+stdout, messages to stderr; any error a user can cause ends with one line on
+stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Sequence
+
+__all__ = ["main", "COMMANDS"]
+
+#: Command name -> module under optdesign.cli (in the order ``--help`` lists them).
+COMMANDS: dict[str, str] = {
+    "solve": "solve",
+    "evaluate": "evaluate",
+    "examples": "examples",
+}
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message} (see --help)\n")
+        raise SystemExit(EXIT_USAGE)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of every command (imports each command module, none of the heavy ones)."""
+    from .. import __version__
+
+    parser = _Parser(prog="optdesign",
+                     description="Optimal measurement poses for the geometric calibration of serial robots.",
+                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                     epilog="Run 'optdesign COMMAND --help' for an example of each command.")
+    parser.add_argument("--version", action="version", version=f"optdesign {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name, modname in COMMANDS.items():
+        mod = importlib.import_module(f".{modname}", __name__)
+        p = sub.add_parser(name, help=mod.HELP, description=mod.HELP,
+                           epilog="example:\n  " + "\n  ".join(mod.EXAMPLE.strip().splitlines()),
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``optdesign`` command; returns the exit code."""
+    from ..errors import OptdesignError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help(sys.stderr)
+        return EXIT_USAGE
+    try:
+        return int(args._run(args) or 0)
+    except OptdesignError as e:
+        sys.stderr.write(f"optdesign {args.command}: error: {e}\n")
+        return EXIT_USAGE
+    except BrokenPipeError:
+        return 0
+    except KeyboardInterrupt:
+        sys.stderr.write("optdesign: interrupted\n")
+        return 130

@@ -1,0 +1,31 @@
+"""``optdesign evaluate``: the precision a plan gives on a robot."""
+
+from __future__ import annotations
+
+import argparse
+
+from ._common import add_json_argument, add_robot_arguments, print_json, robot_from_args
+
+HELP = "evaluate a plan: std of every parameter (mm, mdeg), efficiencies, eq. (4) residual"
+EXAMPLE = "optdesign evaluate --example paper-6dof --plan paper-6dof-eq10 --json"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_robot_arguments(p)
+    p.add_argument("--plan", required=True, metavar="PLAN",
+                   help="plan file (.csv or .json, radians) or a shipped plan name")
+    add_json_argument(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..evaluation import evaluate, format_evaluation
+    from ..plan import load_plan
+
+    model = robot_from_args(args)
+    plan = load_plan(args.plan)
+    ev = evaluate(model, plan)
+    if args.json:
+        print_json(ev.to_dict())
+    else:
+        print(format_evaluation(ev))
+    return 0

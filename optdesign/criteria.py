@@ -1,0 +1,181 @@
+"""Information matrix, covariance and the optimality criteria, with their bounds.
+
+Conventions
+-----------
+* ``blocks`` is an (m, r, p) array of *weighted* Jacobians (each row divided by
+  its noise std), so ``M = sum_k B_k^T B_k`` is the Fisher information matrix
+  (eq. 2-3 of the seed paper with the noise folded in) and ``M^-1`` is the
+  covariance of the least-squares estimate, in SI units.
+* D-criterion: ``log det M`` (larger is better).
+* A-criterion: ``trace(S M^-1 S)`` with ``S = diag(param_scales)``: the sum of
+  the variances of the *scaled* parameters, all in m^2 (an angle is scaled by
+  the lever arm it acts through; for the planar model, its link length).
+  Smaller is better.
+* E-criterion: smallest eigenvalue of the scaled information ``S^-1 M S^-1``
+  (1/m^2, larger is better).
+* Efficiencies compare a plan with an upper bound on what any plan with the
+  same number of poses can reach: ``D-eff = exp((log det M - log det bound)/p)``
+  and ``A-eff = A_bound / A``; both are 1 for a plan that reaches the bound.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import NotIdentifiableError
+
+__all__ = [
+    "information_matrix",
+    "log_det",
+    "covariance",
+    "a_value",
+    "e_value",
+    "Bounds",
+    "hadamard_bounds",
+    "d_efficiency",
+    "a_efficiency",
+    "eq4_residual",
+]
+
+
+def information_matrix(blocks: NDArray[np.float64],
+                       weights: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """``M = sum_k w_k B_k^T B_k`` for blocks (m, r, p); ``weights`` default to 1."""
+    b = np.asarray(blocks, dtype=float)
+    if b.ndim == 2:
+        b = b[:, None, :]
+    if weights is None:
+        return np.einsum("kri,krj->ij", b, b)
+    return np.einsum("k,kri,krj->ij", np.asarray(weights, dtype=float), b, b)
+
+
+def _cholesky(M: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    try:
+        L = np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:
+        return None
+    d = np.diag(L)
+    # A numerically singular M can still factor with a tiny pivot: reject it.
+    if not np.all(np.isfinite(d)) or d.min() <= 1e-12 * max(d.max(), 1e-300):
+        return None
+    return L
+
+
+def log_det(M: NDArray[np.float64]) -> float:
+    """``log det M`` from a Cholesky factor; ``-inf`` when M is singular."""
+    L = _cholesky(np.asarray(M, dtype=float))
+    if L is None:
+        return -np.inf
+    return float(2.0 * np.sum(np.log(np.diag(L))))
+
+
+def covariance(M: NDArray[np.float64], names: tuple[str, ...] | None = None) -> NDArray[np.float64]:
+    """``M^-1``; raises :class:`NotIdentifiableError` when M is singular."""
+    M = np.asarray(M, dtype=float)
+    L = _cholesky(M)
+    if L is None:
+        w, V = np.linalg.eigh(M)
+        weak = ""
+        if names is not None:
+            v = np.abs(V[:, 0])
+            top = [names[i] for i in np.argsort(v)[::-1][:3] if v[i] > 0.1]
+            weak = f"; the weakest direction involves {', '.join(top)}"
+        rank = int(np.sum(w > 1e-10 * max(w.max(), 1e-300)))
+        raise NotIdentifiableError(
+            f"The information matrix is singular (rank {rank} of {M.shape[0]}): this plan cannot "
+            f"identify all parameters{weak}. Add poses or vary the joints more.")
+    Linv = _tri_inv(L)
+    return Linv.T @ Linv
+
+
+def _tri_inv(L: NDArray[np.float64]) -> NDArray[np.float64]:
+    from scipy.linalg import solve_triangular
+
+    return solve_triangular(L, np.eye(L.shape[0]), lower=True)
+
+
+def a_value(M: NDArray[np.float64], scales: NDArray[np.float64]) -> float:
+    """``trace(S M^-1 S)``, m^2; ``inf`` when M is singular."""
+    L = _cholesky(np.asarray(M, dtype=float))
+    if L is None:
+        return np.inf
+    X = _tri_inv(L) * np.asarray(scales, dtype=float)[None, :]
+    return float(np.sum(X * X))
+
+
+def e_value(M: NDArray[np.float64], scales: NDArray[np.float64]) -> float:
+    """Smallest eigenvalue of ``S^-1 M S^-1``, 1/m^2."""
+    s = 1.0 / np.asarray(scales, dtype=float)
+    return float(np.linalg.eigvalsh(M * s[:, None] * s[None, :])[0])
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Certified bounds for plans of ``m`` poses.
+
+    Attributes
+    ----------
+    log_det_max : float
+        No plan of m poses has ``log det M`` above this.
+    a_min : float
+        No plan of m poses has an A-value (m^2) below this.
+    source : str
+        Where the bound comes from (``"hadamard"``, ``"relaxation"``, ...).
+    """
+
+    log_det_max: float
+    a_min: float
+    source: str
+
+
+def hadamard_bounds(diag_per_pose: NDArray[np.float64] | None, m: int,
+                    scales: NDArray[np.float64]) -> Bounds | None:
+    """Closed-form bounds for models whose information diagonal does not depend on the poses.
+
+    With ``diag(M) = m d`` for every plan, Hadamard's inequality gives
+    ``det M <= prod(m d)``, and ``(M^-1)_ii >= 1 / M_ii`` gives
+    ``trace(S M^-1 S) >= sum s_i^2 / (m d_i)``; both hold with equality exactly
+    when M is diagonal (eq. 4 of the seed paper for the planar chain).
+    """
+    if diag_per_pose is None:
+        return None
+    d = m * np.asarray(diag_per_pose, dtype=float)
+    s = np.asarray(scales, dtype=float)
+    return Bounds(float(np.sum(np.log(d))), float(np.sum(s ** 2 / d)), "hadamard")
+
+
+def d_efficiency(logdet: float, logdet_max: float, p: int) -> float:
+    """``(det M / det_max)^(1/p)``, in [0, 1] when the bound is valid."""
+    if not np.isfinite(logdet):
+        return 0.0
+    return float(np.exp((logdet - logdet_max) / p))
+
+
+def a_efficiency(a: float, a_min: float) -> float:
+    """``A_min / A``, in [0, 1] when the bound is valid."""
+    if not np.isfinite(a) or a <= 0:
+        return 0.0
+    return float(a_min / a)
+
+
+def eq4_residual(q: Any) -> float:
+    """Residual of the seed paper's optimality conditions (4) for a planar plan.
+
+    The largest of ``|sum_k cos(q_j^k + ... + q_i^k)|`` and
+    ``|sum_k sin(q_j^k + ... + q_i^k)|`` over ``2 <= j <= i <= n``; zero exactly
+    when the planar information matrix is diagonal. Dimensionless (a sum of m
+    unit vectors); 0.0 for a 1-link chain.
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    n = q.shape[1]
+    worst = 0.0
+    for j in range(1, n):
+        # partial[:, i-j] = q_j + ... + q_i for i = j..n-1 (0-based columns)
+        partial = np.cumsum(q[:, j:], axis=1)
+        s = np.exp(1j * partial).sum(axis=0)
+        worst = max(worst, float(np.max(np.abs(s.real))), float(np.max(np.abs(s.imag))))
+    return worst

@@ -1,0 +1,82 @@
+"""The facade: ``design(robot, poses, method, criterion)`` -> :class:`~optdesign.result.Result`."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+from ._validation import check_choice, check_int
+from .errors import InvalidInputError
+from .models import KinematicModel
+from .result import Result
+from .solvers import CRITERIA, Problem, available_methods, get_method
+
+__all__ = ["design", "as_model"]
+
+
+def as_model(robot: KinematicModel | str | Path) -> KinematicModel:
+    """A model from a model, a robot file path, or the name of a shipped example."""
+    if isinstance(robot, KinematicModel):
+        return robot
+    if isinstance(robot, (str, Path)):
+        from .robots import load_robot
+
+        return load_robot(robot)
+    raise InvalidInputError(f"The 'robot' parameter of design must be a KinematicModel, a robot file "
+                            f"path or an example name. Got {type(robot).__name__} instead.")
+
+
+def design(robot: KinematicModel | str | Path, poses: int | None = None, method: str = "auto",
+           criterion: str = "D", seed: int | None = None, **options: Any) -> Result:
+    """Design the measurement poses for calibrating ``robot``.
+
+    Parameters
+    ----------
+    robot : KinematicModel, path or str
+        The robot: a model, a TOML robot file, or a shipped example name.
+    poses : int, optional
+        Number of poses m. ``None`` lets the method choose (the pattern's natural count).
+    method : str
+        One of :func:`optdesign.available_methods` (``"auto"`` by default).
+    criterion : {"D", "A"}
+        D: maximise log det of the information matrix. A: minimise the trace of
+        the covariance of the scaled parameters (angles times their lever arm).
+    seed : int, optional
+        Seed for every random choice; the same seed gives the same plan.
+    **options
+        Method-specific options.
+
+    Returns
+    -------
+    Result
+        The plan, its status, evaluation, certified bounds and timing.
+
+    Examples
+    --------
+    >>> import optdesign
+    >>> res = optdesign.design("paper-6dof", method="pattern")   # doctest: +SKIP
+    >>> res.status, res.plan.n_poses, round(res.evaluation.d_efficiency, 6)   # doctest: +SKIP
+    ('optimal', 12, 1.0)
+    """
+    model = as_model(robot)
+    if poses is not None:
+        poses = check_int(poses, "poses", "design", minimum=1)
+    criterion = check_choice(str(criterion).upper(), "criterion", "design", CRITERIA)
+    if seed is not None:
+        seed = check_int(seed, "seed", "design", minimum=0)
+    if not isinstance(method, str) or method not in available_methods():
+        raise InvalidInputError(f"The 'method' parameter of design must be one of "
+                                f"{', '.join(repr(m) for m in available_methods())}. Got {method!r} instead.")
+    backend = get_method(method)
+    if criterion not in backend.criteria:
+        raise InvalidInputError(f"Method {method!r} does not optimise criterion {criterion!r}; "
+                                f"it supports {', '.join(backend.criteria)}.")
+    problem = Problem(model=model, poses=poses, criterion=criterion, seed=seed, options=dict(options))
+    t0 = time.perf_counter()
+    res = backend.solve(problem)
+    if res.solve_time_s == 0.0:
+        from dataclasses import replace
+
+        res = replace(res, solve_time_s=time.perf_counter() - t0)
+    return res

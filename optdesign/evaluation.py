@@ -1,0 +1,194 @@
+"""Evaluate a plan on a robot: covariance, std of every parameter, criteria, efficiencies."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import criteria as C
+from .errors import NotIdentifiableError
+from .models import KinematicModel
+from .plan import Plan
+
+__all__ = ["Evaluation", "evaluate", "default_bounds", "format_evaluation"]
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """What a plan gives on a robot. All values in SI units.
+
+    Attributes
+    ----------
+    robot : str
+    params : tuple of str
+        Parameter names.
+    param_kinds : tuple of str
+        ``"length"`` (m) or ``"angle"`` (rad) per parameter.
+    std : ndarray (p,)
+        Predicted std of each identified parameter (m or rad).
+    q : ndarray (m, n)
+        The poses, radians.
+    joint_names : tuple of str
+    log_det : float
+        D-criterion, ``log det M`` (M in SI units).
+    a_value : float
+        A-criterion, trace of the covariance of the scaled parameters, m^2.
+    e_value : float
+        E-criterion, smallest eigenvalue of the scaled information matrix, 1/m^2.
+    condition_number : float
+        Of the scaled information matrix.
+    d_efficiency, a_efficiency : float or None
+        Against ``bounds`` (None when no bound is known).
+    bounds : Bounds or None
+    eq4_residual : float or None
+        The seed paper's eq. (4) residual (planar models only).
+    """
+
+    robot: str
+    params: tuple[str, ...]
+    param_kinds: tuple[str, ...]
+    std: NDArray[np.float64]
+    q: NDArray[np.float64]
+    joint_names: tuple[str, ...]
+    log_det: float
+    a_value: float
+    e_value: float
+    condition_number: float
+    d_efficiency: float | None
+    a_efficiency: float | None
+    bounds: C.Bounds | None
+    eq4_residual: float | None
+
+    @property
+    def n_poses(self) -> int:
+        return int(self.q.shape[0])
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (SI units; ``std`` maps parameter name -> std)."""
+        return {
+            "robot": self.robot,
+            "params": list(self.params),
+            "param_kinds": list(self.param_kinds),
+            "std": {n: float(s) for n, s in zip(self.params, self.std)},
+            "joint_names": list(self.joint_names),
+            "q": self.q.tolist(),
+            "n_poses": self.n_poses,
+            "log_det": self.log_det,
+            "a_value_m2": self.a_value,
+            "e_value": self.e_value,
+            "condition_number": self.condition_number,
+            "d_efficiency": self.d_efficiency,
+            "a_efficiency": self.a_efficiency,
+            "bound_source": None if self.bounds is None else self.bounds.source,
+            "log_det_bound": None if self.bounds is None else self.bounds.log_det_max,
+            "a_value_bound_m2": None if self.bounds is None else self.bounds.a_min,
+            "eq4_residual": self.eq4_residual,
+        }
+
+
+def default_bounds(model: KinematicModel, m: int) -> C.Bounds | None:
+    """The closed-form bounds the model admits for m poses (Hadamard for planar chains)."""
+    return C.hadamard_bounds(model.information_diagonal_per_pose(), m, model.param_scales)
+
+
+def _eq4(model: KinematicModel, q: NDArray[np.float64]) -> float | None:
+    fn = getattr(model, "eq4_residual", None)
+    if callable(fn):
+        return fn(q)
+    return None
+
+
+def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
+             bounds: C.Bounds | None = None, check_limits: bool = True) -> Evaluation:
+    """Evaluate a plan on a robot.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    plan : Plan or array (m, n)
+        Poses in radians (metres for prismatic joints).
+    bounds : Bounds, optional
+        Upper bounds to measure efficiency against; default: the model's
+        closed-form bounds (Hadamard for planar chains), else none.
+    check_limits : bool
+        Reject poses outside the joint limits (default True).
+
+    Raises
+    ------
+    PlanError
+        Wrong shape, non-finite values, or a pose outside the limits.
+    NotIdentifiableError
+        The plan's information matrix is singular.
+    """
+    q_in = plan.q if isinstance(plan, Plan) else plan
+    q = model.check_plan(q_in, "evaluate", tol=1e-9 if check_limits else np.inf)
+    if isinstance(plan, Plan) and plan.joint_names != model.joint_names and \
+            plan.joint_names != tuple(f"q{i + 1}" for i in range(model.n_joints)):
+        from .errors import PlanError
+
+        raise PlanError(f"The plan's joint names {list(plan.joint_names)} do not match the robot's "
+                        f"{list(model.joint_names)}.")
+    m, p = q.shape[0], model.n_params
+    if m * model.n_meas < p:
+        raise NotIdentifiableError(
+            f"A plan of {m} pose(s) gives {m * model.n_meas} measurements for {p} parameters of "
+            f"{model.name!r}: at least {-(-p // model.n_meas)} poses are needed.")
+    M = C.information_matrix(model.weighted_jacobian(q))
+    cov = C.covariance(M, model.param_names)
+    scales = model.param_scales
+    if bounds is None:
+        bounds = default_bounds(model, m)
+    ld = C.log_det(M)
+    a = C.a_value(M, scales)
+    s = 1.0 / scales
+    ev = np.linalg.eigvalsh(M * s[:, None] * s[None, :])
+    return Evaluation(
+        robot=model.name,
+        params=model.param_names,
+        param_kinds=model.param_kinds,
+        std=np.sqrt(np.diag(cov)),
+        q=q,
+        joint_names=model.joint_names,
+        log_det=ld,
+        a_value=a,
+        e_value=float(ev[0]),
+        condition_number=float(ev[-1] / ev[0]),
+        d_efficiency=None if bounds is None else C.d_efficiency(ld, bounds.log_det_max, p),
+        a_efficiency=None if bounds is None else C.a_efficiency(a, bounds.a_min),
+        bounds=bounds,
+        eq4_residual=_eq4(model, q),
+    )
+
+
+def format_std(value: float, kind: str) -> tuple[str, str]:
+    """A std in display units: (number, unit) with mm for lengths and mdeg for angles."""
+    if kind == "angle":
+        return f"{np.degrees(value) * 1e3:#.3g}", "mdeg"
+    return f"{value * 1e3:#.3g}", "mm"
+
+
+def format_evaluation(ev: Evaluation, title: str | None = None) -> str:
+    """A readable table of an evaluation (std in mm and mdeg)."""
+    lines = [title or f"Plan of {ev.n_poses} poses on robot {ev.robot!r}", ""]
+    w = max(len(n) for n in ev.params)
+    lines.append(f"  {'parameter':<{w}}  {'std':>9}  unit")
+    for name, kind, s in zip(ev.params, ev.param_kinds, ev.std):
+        num, unit = format_std(float(s), kind)
+        lines.append(f"  {name:<{w}}  {num:>9}  {unit}")
+    lines.append("")
+
+    def pct(x: float | None) -> str:
+        return "n/a (no bound known)" if x is None else f"{x:.6f}"
+
+    src = f" (vs {ev.bounds.source} bound)" if ev.bounds is not None else ""
+    lines.append(f"  D-efficiency{src}: {pct(ev.d_efficiency)}")
+    lines.append(f"  A-efficiency{src}: {pct(ev.a_efficiency)}")
+    lines.append(f"  log det M:            {ev.log_det:.6f}")
+    lines.append(f"  A-value (scaled):     {ev.a_value:.6e} m^2")
+    lines.append(f"  condition number:     {ev.condition_number:.4g}")
+    if ev.eq4_residual is not None:
+        lines.append(f"  eq. (4) residual:     {ev.eq4_residual:.3e}")
+    return "\n".join(lines)

@@ -1,0 +1,157 @@
+"""The one small protocol every kinematic model implements.
+
+A model knows its joints (names, limits), its geometric error parameters
+(names, kinds, scales), what is measured (names, noise std) and how the
+measurement moves with the parameters: a batched Jacobian for many poses at
+once (numpy) and the same Jacobian in symbolic form (CasADi) for the NLP.
+
+Everything downstream (criteria, solvers, simulation) sees only this
+protocol, so a new kind of robot is one new module.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import PlanError
+
+__all__ = ["KinematicModel", "LIMIT_TOL"]
+
+#: Tolerance (radians or metres) when checking that a pose is inside the joint limits.
+LIMIT_TOL = 1e-9
+
+
+class KinematicModel(ABC):
+    """Interface of a kinematic model for calibration design.
+
+    Attributes every model provides (as attributes or properties):
+
+    ``name``
+        Robot name.
+    ``joint_names`` : tuple of str, length n
+    ``joint_types`` : tuple of str, ``"revolute"`` or ``"prismatic"``
+    ``lower``, ``upper`` : read-only arrays (n,)
+        Joint limits in radians (revolute) or metres (prismatic).
+    ``param_names`` : tuple of str, length p
+    ``param_kinds`` : tuple of str, ``"length"`` (metres) or ``"angle"`` (radians)
+    ``param_scales`` : read-only array (p,)
+        Metres per unit of each parameter. The A- and E-criteria act on the
+        scaled parameters ``param * param_scales`` (all in metres), so that
+        lengths and angles are comparable; for an angle the scale is the
+        lever arm it acts through (for the planar model, the link length).
+    ``meas_names`` : tuple of str, length r
+    ``noise_std`` : read-only array (r,)
+        Standard deviation of each measured coordinate, SI units.
+    """
+
+    name: str
+    joint_names: tuple[str, ...]
+    joint_types: tuple[str, ...]
+    param_names: tuple[str, ...]
+    param_kinds: tuple[str, ...]
+    meas_names: tuple[str, ...]
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    param_scales: NDArray[np.float64]
+    noise_std: NDArray[np.float64]
+
+    # -- sizes -----------------------------------------------------------------
+    @property
+    def n_joints(self) -> int:
+        """Number of joints n (columns of a plan)."""
+        return len(self.joint_names)
+
+    @property
+    def n_params(self) -> int:
+        """Number of identified parameters p."""
+        return len(self.param_names)
+
+    @property
+    def n_meas(self) -> int:
+        """Number of measured coordinates r per pose."""
+        return len(self.meas_names)
+
+    # -- kinematics ------------------------------------------------------------
+    @abstractmethod
+    def measure(self, q: NDArray[np.float64],
+                params: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """Noise-free measurement at poses ``q`` (m, n) with parameter deviations ``params`` (p,).
+
+        Returns an (m, r) array; ``params=None`` means the nominal robot.
+        """
+
+    @abstractmethod
+    def jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Jacobian of the measurement w.r.t. the parameters at the nominal robot.
+
+        ``q`` is (m, n); the result is (m, r, p). Vectorised over poses.
+        """
+
+    @abstractmethod
+    def symbolic_jacobian(self, q: Any) -> Any:
+        """The same Jacobian as a CasADi expression (r, p) of a symbolic pose ``q`` (n, 1)."""
+
+    # -- shared helpers ----------------------------------------------------------
+    def weighted_jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Jacobian with each measured row divided by its noise std: (m, r, p).
+
+        ``sum_k Jw_k^T Jw_k`` is the Fisher information matrix of the parameters.
+        """
+        return self.jacobian(q) / self.noise_std[None, :, None]
+
+    def symbolic_weighted_jacobian(self, q: Any) -> Any:
+        """CasADi form of :meth:`weighted_jacobian` for one symbolic pose."""
+        import casadi as ca
+
+        w = ca.DM(1.0 / np.asarray(self.noise_std))
+        return ca.diag(w) @ self.symbolic_jacobian(q)
+
+    def information_diagonal_per_pose(self) -> NDArray[np.float64] | None:
+        """Diagonal of one pose's information matrix when it does not depend on the pose.
+
+        For such models (the planar chain) ``diag(M) = m * d`` for every plan of m
+        poses, which gives Hadamard's closed-form bounds. ``None`` otherwise.
+        """
+        return None
+
+    def check_plan(self, q: Any, where: str = "evaluate", tol: float = LIMIT_TOL) -> NDArray[np.float64]:
+        """Return ``q`` as a finite (m, n) float array inside the joint limits, or raise PlanError."""
+        try:
+            arr = np.array(q, dtype=float)
+        except (TypeError, ValueError):
+            raise PlanError(f"The plan given to {where} must be an array of numbers.") from None
+        if arr.ndim == 1 and self.n_joints == 1:
+            arr = arr[:, None]
+        if arr.ndim != 2 or arr.shape[1] != self.n_joints:
+            raise PlanError(f"The plan given to {where} must have {self.n_joints} columns "
+                            f"(one per joint of {self.name!r}); got shape {arr.shape}.")
+        if arr.shape[0] == 0:
+            raise PlanError(f"The plan given to {where} has no poses.")
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            k, j = np.argwhere(bad)[0]
+            raise PlanError(f"The plan given to {where} has a non-finite value at pose {k + 1}, "
+                            f"joint {self.joint_names[j]}.")
+        low = arr < self.lower[None, :] - tol
+        high = arr > self.upper[None, :] + tol
+        out = low | high
+        if out.any():
+            k, j = np.argwhere(out)[0]
+            rev = self.joint_types[j] == "revolute"
+            f = np.degrees if rev else (lambda v: v)
+            unit = "deg" if rev else "m"
+            raise PlanError(
+                f"Pose {k + 1} of the plan given to {where} is outside the joint limits: "
+                f"joint {self.joint_names[j]} = {f(arr[k, j]):.6g} {unit}, limits "
+                f"[{f(self.lower[j]):.6g}, {f(self.upper[j]):.6g}] {unit} "
+                f"({int(out.any(axis=1).sum())} pose(s) outside in all).")
+        return arr
+
+    def random_poses(self, m: int, rng: np.random.Generator | int | None = None) -> NDArray[np.float64]:
+        """``m`` poses drawn uniformly inside the joint limits, (m, n)."""
+        gen = np.random.default_rng(rng)
+        return gen.uniform(self.lower, self.upper, size=(m, self.n_joints))

@@ -1,0 +1,104 @@
+"""Registry of design methods, in the style of cvxpy's solver registry.
+
+Each method is a small class (a :class:`Method`) with a ``name``, the modules
+it needs, an :meth:`~Method.is_installed` that does not import them, and one
+:meth:`~Method.solve`. The registry maps names to ``"module:Class"`` strings
+so that nothing heavy (casadi, cvxpy) is imported until a method is used.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..models import KinematicModel
+from ..result import Result
+
+__all__ = ["Method", "Problem", "METHODS", "available_methods", "get_method", "CRITERIA"]
+
+CRITERIA = ("D", "A")
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A design problem, checked once at the boundary by :func:`optdesign.design`.
+
+    Attributes
+    ----------
+    model : KinematicModel
+    poses : int or None
+        Number of poses m (None: the method's natural count, e.g. the pattern's).
+    criterion : str
+        ``"D"`` or ``"A"``.
+    seed : int or None
+        Seed for every random choice; the same seed gives the same plan.
+    options : dict
+        Method-specific options.
+    """
+
+    model: KinematicModel
+    poses: int | None = None
+    criterion: str = "D"
+    seed: int | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+class Method(ABC):
+    """A design method backend."""
+
+    #: Registry name (``--method NAME``).
+    name: str = ""
+    #: Top-level modules this method imports (checked by :meth:`is_installed`).
+    modules: tuple[str, ...] = ()
+    #: Criteria it optimises.
+    criteria: tuple[str, ...] = CRITERIA
+
+    def is_installed(self) -> bool:
+        """True when every module this method needs can be imported (without importing it)."""
+        return all(importlib.util.find_spec(m) is not None for m in self.modules)
+
+    @abstractmethod
+    def solve(self, problem: Problem) -> Result:
+        """Design a plan for ``problem``; never raise for non-convergence (use the status)."""
+
+
+#: Preference order; ``name -> "module:Class"``. Modules not present in this build are skipped.
+METHODS: dict[str, str] = {
+    "auto": "optdesign.solvers.auto:AutoMethod",
+    "pattern": "optdesign.solvers.pattern:PatternMethod",
+    "exchange": "optdesign.solvers.exchange:ExchangeMethod",
+    "relax": "optdesign.solvers.relaxation:RelaxMethod",
+    "nlp": "optdesign.solvers.nlp:NLPMethod",
+}
+
+
+def _spec(name: str) -> tuple[str, str]:
+    mod, _, cls = METHODS[name].partition(":")
+    return mod, cls
+
+
+def get_method(name: str) -> Method:
+    """The method registered under ``name`` (raises InvalidInputError if unknown or unavailable)."""
+    from ..errors import InvalidInputError
+
+    if name not in METHODS or importlib.util.find_spec(_spec(name)[0]) is None:
+        raise InvalidInputError(f"The 'method' parameter of design must be one of "
+                                f"{', '.join(repr(m) for m in available_methods())}. Got {name!r} instead.")
+    mod, cls = _spec(name)
+    method: Method = getattr(importlib.import_module(mod), cls)()
+    if not method.is_installed():
+        raise InvalidInputError(f"Method {name!r} needs {', '.join(method.modules)}, which is not installed.")
+    return method
+
+
+def available_methods() -> list[str]:
+    """Names of the methods that work in this installation, in preference order."""
+    out = []
+    for name in METHODS:
+        mod, _ = _spec(name)
+        if importlib.util.find_spec(mod) is not None:
+            out.append(name)
+    return out
