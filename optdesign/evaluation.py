@@ -13,7 +13,7 @@ from .errors import NotIdentifiableError
 from .models import KinematicModel
 from .plan import Plan
 
-__all__ = ["Evaluation", "evaluate", "default_bounds", "format_evaluation"]
+__all__ = ["Evaluation", "evaluate", "default_bounds", "format_evaluation", "position_error_rms"]
 
 
 @dataclass(frozen=True)
@@ -161,6 +161,19 @@ def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
         bounds=bounds,
         eq4_residual=_eq4(model, q),
     )
+
+
+def position_error_rms(model: KinematicModel, cov: NDArray[np.float64],
+                       q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """RMS error of the measured point after calibration, at each pose of ``q`` (m, n).
+
+    ``rho(q) = sqrt(trace(J(q) C J(q)^T))`` with C the parameter covariance: the
+    root-mean-square length of the predicted position error that the
+    identification noise leaves at pose q (the seed paper's rho, Fig. 1). Same
+    units as the measurement (metres for positions). Vectorised over poses.
+    """
+    J = model.jacobian(np.atleast_2d(q))
+    return np.sqrt(np.einsum("kri,ij,krj->k", J, np.asarray(cov, dtype=float), J))
 
 
 def format_std(value: float, kind: str) -> tuple[str, str]:

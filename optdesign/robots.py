@@ -29,10 +29,16 @@ from .errors import RobotFileError
 from .models import KinematicModel, PlanarModel
 
 __all__ = ["load_robot", "robot_from_dict", "load_example", "list_examples",
-           "example_path", "example_plan_path", "register_kind"]
+           "example_path", "example_plan_path", "register_kind", "known_kinds"]
 
 Builder = Callable[[dict[str, Any], Path, str], KinematicModel]
 _BUILDERS: dict[str, Builder] = {}
+#: Kinds whose builder lives in another module, imported on first use: kind -> "module:function".
+_LAZY_KINDS: dict[str, str] = {
+    "dh": "optdesign.models.dh:build_dh",
+    "mdh": "optdesign.models.dh:build_mdh",
+    "urdf": "optdesign.models.urdf:build_urdf",
+}
 
 
 def register_kind(kind: str) -> Callable[[Builder], Builder]:
@@ -155,11 +161,26 @@ def robot_from_dict(cfg: dict[str, Any], base_dir: str | Path = ".", where: str 
     robot = table(cfg, "robot", where)
     kind = robot.get("kind")
     if kind is None:
-        raise RobotFileError(f"{where}: missing 'kind' in [robot] (one of {', '.join(sorted(_BUILDERS))}).")
-    builder = _BUILDERS.get(kind)
+        raise RobotFileError(f"{where}: missing 'kind' in [robot] (one of {', '.join(known_kinds())}).")
+    builder = _BUILDERS.get(kind) if isinstance(kind, str) else None
+    if builder is None and isinstance(kind, str) and kind in _LAZY_KINDS:
+        import importlib
+        import importlib.util
+
+        mod, _, fn = _LAZY_KINDS[kind].partition(":")
+        if importlib.util.find_spec(mod) is not None:
+            builder = getattr(importlib.import_module(mod), fn)
     if builder is None:
-        raise RobotFileError(f"{where}: unknown robot kind {kind!r}; known kinds: {', '.join(sorted(_BUILDERS))}.")
+        raise RobotFileError(f"{where}: unknown robot kind {kind!r}; known kinds: {', '.join(known_kinds())}.")
     return builder(cfg, Path(base_dir), where)
+
+
+def known_kinds() -> list[str]:
+    """The robot kinds this installation can build."""
+    import importlib.util
+
+    lazy = [k for k, spec in _LAZY_KINDS.items() if importlib.util.find_spec(spec.partition(":")[0])]
+    return sorted(set(_BUILDERS) | set(lazy))
 
 
 def load_robot(path: str | Path) -> KinematicModel:
