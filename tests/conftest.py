@@ -1,0 +1,42 @@
+"""Shared fixtures: the seed paper's robots and plan, built independently of the shipped files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optdesign import PlanarModel, load_example, load_plan
+
+PI = np.pi
+
+
+def paper_plan_eq10() -> np.ndarray:
+    """The seed paper's plan (10) with the free angles (11), the shift 'pi_2' read as pi."""
+    a = [0.0, -PI / 3, -2 * PI / 3]
+    beta, gamma, d1, d2, chi, phi = 0.0, 0.0, -2 * PI / 3, -PI / 2, PI / 6, PI / 2
+    rows = []
+    for k, sh in enumerate([0.0, 2 * PI / 3, -2 * PI / 3]):
+        for c2, c5, c6 in [(d1, chi, phi), (d1 + PI, chi, phi + PI),
+                           (d2, chi + PI, phi + d1 - d2), (d2 + PI, chi + PI, phi + d1 - d2 + PI)]:
+            rows.append([a[k], c2, gamma + sh, beta + sh, c5, c6])
+    return np.array(rows)
+
+
+@pytest.fixture
+def paper6():
+    return load_example("paper-6dof")
+
+
+@pytest.fixture
+def paper6_plan():
+    return load_plan("paper-6dof-eq10")
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
+
+
+def random_planar(rng: np.random.Generator, n: int, sigma: float = 1e-4) -> PlanarModel:
+    lengths = rng.uniform(0.2, 1.5, n)
+    return PlanarModel(lengths, np.full(n, -PI), np.full(n, PI), sigma, name=f"rand{n}")

@@ -1,0 +1,64 @@
+"""Plan: immutability and exact CSV / JSON round trips."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optdesign import Plan, PlanError, load_plan
+from conftest import paper_plan_eq10
+
+
+def test_csv_round_trip_is_exact(tmp_path):
+    p = Plan(paper_plan_eq10(), tuple(f"q{i}" for i in range(1, 7)), robot="paper-6dof", source="test")
+    path = tmp_path / "p.csv"
+    p.to_csv(path)
+    back = load_plan(path)
+    assert np.array_equal(back.q, p.q)
+    assert back.joint_names == p.joint_names and back.robot == "paper-6dof" and back.source == "test"
+
+
+def test_csv_in_degrees_round_trips(tmp_path):
+    p = Plan(paper_plan_eq10())
+    path = tmp_path / "p.csv"
+    text = p.to_csv(path, degrees=True)
+    assert text.splitlines()[0].startswith("q1_deg,")
+    assert float(text.splitlines()[1].split(",")[1]) == pytest.approx(-120.0, abs=1e-12)
+    np.testing.assert_allclose(load_plan(path).q, p.q, atol=1e-14)
+
+
+def test_json_round_trip_is_exact(tmp_path):
+    p = Plan(paper_plan_eq10(), robot="r")
+    path = tmp_path / "p.json"
+    p.to_json(path)
+    back = load_plan(path)
+    assert np.array_equal(back.q, p.q) and back.robot == "r"
+
+
+def test_plan_is_immutable():
+    p = Plan(np.zeros((2, 2)))
+    with pytest.raises(ValueError):
+        p.q[0, 0] = 1.0
+    with pytest.raises(Exception):
+        p.robot = "x"
+
+
+@pytest.mark.parametrize("content, fragment", [
+    ("q1,q2\n1,2\n3\n", "1 values for 2 columns"),
+    ("q1,q2\n1,abc\n", "not a number"),
+    ("1,2\n3,4\n", "header of joint names"),
+    ("q1,q2\n", "no poses"),
+    ("q1,q2\n1,nan\n", "finite"),
+    ("q1,q2\n1,inf\n", "finite"),
+    ("", "no header"),
+])
+def test_malformed_csv_raises_plan_error(tmp_path, content, fragment):
+    path = tmp_path / "bad.csv"
+    path.write_text(content)
+    with pytest.raises(PlanError, match=fragment):
+        load_plan(path)
+
+
+def test_missing_plan_file(tmp_path):
+    with pytest.raises(PlanError, match="does not exist"):
+        load_plan(tmp_path / "nope.csv")
