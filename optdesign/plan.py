@@ -1,4 +1,4 @@
-"""The Plan value: a set of measurement poses, and its CSV / JSON I/O.
+"""The Plan value: a set of measurement poses, and its CSV / JSON I/O (YAML in :mod:`optdesign.export`).
 
 CSV layout: optional ``# key: value`` metadata lines (``robot``, ``source``),
 then a header of joint names, then one row per pose, radians. A header whose
@@ -103,6 +103,8 @@ class Plan:
                 text = Path(path).read_text()
             except OSError as e:
                 raise PlanError(f"Cannot read plan file {where}: {e.strerror or e}.") from None
+            except UnicodeDecodeError:
+                raise PlanError(f"Plan file {where} is not a text file.") from None
         meta: dict[str, str] = {}
         lines = []
         for line in text.splitlines():
@@ -178,6 +180,23 @@ class Plan:
         except PlanError as e:
             raise PlanError(f"{where}: {e}") from None
 
+    # -- YAML (FIGAROH) ------------------------------------------------------------------
+    def to_yaml(self, path: str | Path | None = None) -> str:
+        """Write the plan as FIGAROH calibration configurations (YAML, radians); return the text.
+
+        See :func:`optdesign.export.plan_to_yaml`.
+        """
+        from .export import plan_to_yaml
+
+        return plan_to_yaml(self, path)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> "Plan":
+        """Read FIGAROH calibration configurations (YAML); see :func:`optdesign.export.plan_from_yaml`."""
+        from .export import plan_from_yaml
+
+        return plan_from_yaml(path)
+
     @classmethod
     def from_json(cls, path: str | Path) -> "Plan":
         """Read a plan written by :meth:`to_json` (also accepts ``optdesign solve --json`` output)."""
@@ -186,6 +205,8 @@ class Plan:
             d = json.loads(Path(path).read_text())
         except OSError as e:
             raise PlanError(f"Cannot read plan file {where}: {e.strerror or e}.") from None
+        except UnicodeDecodeError:
+            raise PlanError(f"Plan file {where} is not a text file.") from None
         except json.JSONDecodeError as e:
             raise PlanError(f"Plan file {where} is not valid JSON: {e.msg} (line {e.lineno}).") from None
         if not isinstance(d, dict):
@@ -194,7 +215,7 @@ class Plan:
 
 
 def load_plan(path: str | Path) -> Plan:
-    """Read a plan from ``.csv`` or ``.json`` (by suffix), or a shipped example plan by name."""
+    """Read a plan from ``.csv``, ``.json`` or ``.yaml`` (by suffix), or a shipped example plan by name."""
     p = Path(path)
     if not p.exists():
         from .robots import example_plan_path
@@ -206,4 +227,6 @@ def load_plan(path: str | Path) -> Plan:
         p = shipped
     if p.suffix.lower() == ".json":
         return Plan.from_json(p)
+    if p.suffix.lower() in (".yaml", ".yml"):
+        return Plan.from_yaml(p)
     return Plan.from_csv(p)

@@ -1,0 +1,564 @@
+"""Pictures of plans: the accuracy map over the workspace, the poses, the std per parameter.
+
+matplotlib is an optional dependency (``pip install 'optdesign-calib[plot]'``),
+imported inside the functions that draw, so ``import optdesign`` and
+``import optdesign.plot`` stay cheap. Figures are built with
+:class:`matplotlib.figure.Figure` directly, never through ``pyplot``: no GUI
+backend is touched, so drawing works the same with or without a display (the
+Agg renderer writes PNG, the SVG renderer SVG, chosen by the file suffix).
+
+The numbers behind each picture are computed by plain numpy functions
+(:func:`accuracy_map`, :func:`joint_space_rho`, :func:`pose_polylines`),
+usable and testable without matplotlib.
+
+- ``map``: the seed paper's Fig. 1. ``rho(q)`` (:func:`optdesign.evaluation.position_error_rms`,
+  the RMS position error left after calibrating with the plan) over the
+  workspace: poses are sampled inside the joint limits and each cell of a
+  Cartesian grid shows the largest rho of the poses whose measured point
+  falls in it. For a planar chain rho does not depend on q1 (a rotation of the
+  whole arm rotates the Jacobian's rows and leaves ``trace(J C J^T)``
+  unchanged), which the sampler exploits.
+- ``poses``: the arm silhouettes of a plan (planar chains), or the measured
+  points in 3-D for other models.
+- ``std``: the predicted std of every parameter, several plans side by side.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import criteria as C
+from .errors import InvalidInputError
+from .evaluation import evaluate, position_error_rms
+from .models import KinematicModel, PlanarModel
+from .plan import Plan
+
+__all__ = ["Picture", "AccuracyMap", "accuracy_map", "joint_space_rho", "plan_covariance",
+           "pose_polylines", "plot_accuracy_map", "plot_poses", "plot_std", "PLOT_KINDS",
+           "MATPLOTLIB_MISSING"]
+
+MATPLOTLIB_MISSING = "plotting needs matplotlib: pip install 'optdesign-calib[plot]'"
+#: The kinds of picture, as named on the command line.
+PLOT_KINDS = ("map", "poses", "std")
+_SUFFIXES = (".png", ".svg", ".pdf")
+
+
+@dataclass(frozen=True)
+class Picture:
+    """A drawn figure and the figures (numbers) it shows.
+
+    Attributes
+    ----------
+    kind : str
+        ``"map"``, ``"poses"`` or ``"std"``.
+    figure : matplotlib.figure.Figure
+        The figure (save it again, or change it).
+    path : Path or None
+        Where it was written (None if not written).
+    data : dict
+        JSON-ready numbers shown by the figure (e.g. ``rho_max_mm`` per plan).
+    """
+
+    kind: str
+    figure: Any
+    path: Path | None
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+# -- numbers ------------------------------------------------------------------------------------
+def plan_covariance(model: KinematicModel, plan: Plan | NDArray[np.float64]) -> NDArray[np.float64]:
+    """Covariance of the parameters identified from ``plan`` (SI units), ``M^-1``.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    plan : Plan or array (m, n)
+
+    Returns
+    -------
+    ndarray (p, p)
+
+    Raises
+    ------
+    PlanError, NotIdentifiableError
+        As :func:`optdesign.evaluate`.
+    """
+    ev = evaluate(model, plan)  # the same checks and messages as everywhere else
+    return C.covariance(C.information_matrix(model.weighted_jacobian(ev.q)), model.param_names)
+
+
+@dataclass(frozen=True)
+class AccuracyMap:
+    """The worst rho per cell of a Cartesian grid over the workspace.
+
+    Attributes
+    ----------
+    x_edges, y_edges : ndarray
+        Cell edges, metres (measured coordinates 1 and 2).
+    rho : ndarray (len(y_edges)-1, len(x_edges)-1)
+        Largest rho (metres) of the sampled poses in each cell; NaN where no pose reaches.
+    rho_max, rho_min : float
+        Largest and smallest value over the reached cells, metres.
+    n_samples : int
+        Number of sampled poses.
+    axis_names : tuple of str
+        Names of the two measured coordinates mapped.
+    """
+
+    x_edges: NDArray[np.float64]
+    y_edges: NDArray[np.float64]
+    rho: NDArray[np.float64]
+    rho_max: float
+    rho_min: float
+    n_samples: int
+    axis_names: tuple[str, str]
+
+
+def _bin_max(x: NDArray[np.float64], y: NDArray[np.float64], v: NDArray[np.float64],
+             x_edges: NDArray[np.float64], y_edges: NDArray[np.float64]) -> NDArray[np.float64]:
+    nx, ny = x_edges.size - 1, y_edges.size - 1
+    ix = np.clip(np.searchsorted(x_edges, x, side="right") - 1, 0, nx - 1)
+    iy = np.clip(np.searchsorted(y_edges, y, side="right") - 1, 0, ny - 1)
+    cell = iy * nx + ix
+    out = np.full(nx * ny, np.nan)
+    if cell.size:
+        order = np.argsort(cell, kind="stable")
+        c, vs = cell[order], v[order]
+        starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
+        out[c[starts]] = np.maximum.reduceat(vs, starts)
+    return out.reshape(ny, nx)
+
+
+def accuracy_map(model: KinematicModel, plan: Plan | NDArray[np.float64], grid: int = 100,
+                 samples: int = 200_000, seed: int | None = 0, extent: float | None = None,
+                 progress: bool | None = None) -> AccuracyMap:
+    """Map the post-calibration error rho of ``plan`` over the Cartesian workspace.
+
+    Poses are drawn inside the joint limits (a regular grid for 2-link planar
+    arms, random poses otherwise); each cell of a ``grid`` x ``grid`` map holds
+    the largest rho of the poses whose measured point (first two measured
+    coordinates, e.g. x and y) falls in it. For planar chains rho is computed
+    once per (q2..qn) and reused for several q1, since it does not depend on q1.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    plan : Plan or array (m, n)
+        The calibration plan (its covariance defines rho).
+    grid : int
+        Cells per axis (>= 4).
+    samples : int
+        About how many poses to sample (>= 100).
+    seed : int, optional
+        Seed of the random poses.
+    extent : float, optional
+        Half-width of the mapped square, metres. Default: the planar reach
+        (sum of link lengths), else the largest sampled coordinate.
+    progress : bool, optional
+        Progress bar on stderr (default: when stderr is a terminal).
+
+    Returns
+    -------
+    AccuracyMap
+    """
+    from ._progress import Progress
+
+    grid, samples = int(grid), int(samples)
+    if grid < 4:
+        raise InvalidInputError(f"The 'grid' parameter of accuracy_map must be an int >= 4. Got {grid} instead.")
+    if samples < 100:
+        raise InvalidInputError(f"The 'samples' parameter of accuracy_map must be an int >= 100. "
+                                f"Got {samples} instead.")
+    if model.n_meas < 2:
+        raise InvalidInputError(f"an accuracy map needs two measured coordinates; {model.name!r} "
+                                f"measures {model.n_meas}.")
+    cov = plan_covariance(model, plan)
+    rng = np.random.default_rng(seed)
+    lo, hi = np.asarray(model.lower, float), np.asarray(model.upper, float)
+    n = model.n_joints
+    xs, ys, vs = [], [], []
+    if isinstance(model, PlanarModel):
+        # q1 only rotates the arm: rho of (0, q2..qn), points rotated by many q1.
+        n_q1 = max(8, int(math.ceil(4 * grid * max(hi[0] - lo[0], 1e-9) / (2 * math.pi))))
+        if n == 1:
+            rest = np.zeros((1, 0))
+        elif n == 2:
+            rest = np.linspace(lo[1], hi[1], max(8, samples // n_q1))[:, None]
+        else:
+            rest = rng.uniform(lo[1:], hi[1:], size=(max(8, samples // 16), n - 1))
+            n_q1 = 16
+        q1 = np.linspace(lo[0], hi[0], n_q1) if n <= 2 else None
+        chunks = np.array_split(np.arange(rest.shape[0]), max(1, rest.shape[0] // 20_000))
+        with Progress(len(chunks), "accuracy map", enabled=progress) as bar:
+            for idx in chunks:
+                q0 = np.hstack([np.zeros((idx.size, 1)), rest[idx]])
+                rho = position_error_rms(model, cov, q0)
+                p0 = model.measure(q0)
+                a = (np.broadcast_to(q1, (idx.size, n_q1)) if q1 is not None
+                     else rng.uniform(lo[0], hi[0], size=(idx.size, n_q1)))
+                c, s = np.cos(a), np.sin(a)
+                xs.append((c * p0[:, :1] - s * p0[:, 1:2]).ravel())
+                ys.append((s * p0[:, :1] + c * p0[:, 1:2]).ravel())
+                vs.append(np.repeat(rho, n_q1))
+                bar.update()
+        n_samples = rest.shape[0] * n_q1
+        reach = float(np.sum(model.link_lengths))
+    else:
+        sizes = [20_000] * (samples // 20_000) + ([samples % 20_000] if samples % 20_000 else [])
+        with Progress(len(sizes), "accuracy map", enabled=progress) as bar:
+            for size in sizes:
+                q = model.random_poses(size, rng)
+                rho = position_error_rms(model, cov, q)
+                p = model.measure(q)
+                xs.append(p[:, 0])
+                ys.append(p[:, 1])
+                vs.append(rho)
+                bar.update()
+        n_samples = samples
+        reach = None
+    x, y, v = np.concatenate(xs), np.concatenate(ys), np.concatenate(vs)
+    if extent is None:
+        extent = reach if reach is not None else float(max(np.abs(x).max(), np.abs(y).max()))
+    half = 1.02 * float(extent) if float(extent) > 0 else 1.0
+    edges = np.linspace(-half, half, grid + 1)
+    rho_grid = _bin_max(x, y, v, edges, edges)
+    return AccuracyMap(x_edges=edges, y_edges=edges.copy(), rho=rho_grid,
+                       rho_max=float(np.nanmax(rho_grid)), rho_min=float(np.nanmin(rho_grid)),
+                       n_samples=int(n_samples), axis_names=(model.meas_names[0], model.meas_names[1]))
+
+
+def joint_space_rho(model: KinematicModel, plan: Plan | NDArray[np.float64],
+                    points: int = 361) -> tuple[list[NDArray[np.float64]], NDArray[np.float64]]:
+    """rho of ``plan`` over the joints it depends on, for 2- and 3-joint planar chains.
+
+    rho does not depend on q1, so a 2-link arm gives a curve rho(q2) and a
+    3-link arm a map rho(q2, q3), both over the joint limits.
+
+    Parameters
+    ----------
+    model : PlanarModel
+        With 2 or 3 joints.
+    plan : Plan or array (m, n)
+    points : int
+        Samples per joint axis.
+
+    Returns
+    -------
+    axes : list of ndarray
+        The sampled values of q2 (and q3), radians.
+    rho : ndarray
+        ``(points,)`` or ``(points, points)`` indexed ``[q3, q2]``, metres.
+    """
+    if not isinstance(model, PlanarModel) or model.n_joints not in (2, 3):
+        raise InvalidInputError("a joint-space accuracy map needs a planar robot with 2 or 3 joints; "
+                                "use the Cartesian map for others.")
+    cov = plan_covariance(model, plan)
+    axes = [np.linspace(model.lower[j], model.upper[j], int(points)) for j in range(1, model.n_joints)]
+    if model.n_joints == 2:
+        q = np.column_stack([np.zeros(axes[0].size), axes[0]])
+        return axes, position_error_rms(model, cov, q)
+    g2, g3 = np.meshgrid(axes[0], axes[1])
+    q = np.column_stack([np.zeros(g2.size), g2.ravel(), g3.ravel()])
+    return axes, position_error_rms(model, cov, q).reshape(g2.shape)
+
+
+def pose_polylines(model: KinematicModel, q: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """The joint positions of each pose, base to tip, for drawing silhouettes.
+
+    Parameters
+    ----------
+    model : KinematicModel
+        A :class:`PlanarModel`, or any model with a ``joint_positions(q) -> (m, k, 2|3)``
+        method (an optional hook of the protocol).
+    q : ndarray (m, n)
+
+    Returns
+    -------
+    ndarray (m, n + 1, 2) or (m, k, 3), or None
+        None when the model offers no silhouette.
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    if isinstance(model, PlanarModel):
+        theta = np.cumsum(q, axis=1)
+        seg = np.stack([model.link_lengths * np.cos(theta), model.link_lengths * np.sin(theta)], axis=-1)
+        return np.concatenate([np.zeros((q.shape[0], 1, 2)), np.cumsum(seg, axis=1)], axis=1)
+    hook = getattr(model, "joint_positions", None)
+    if callable(hook):
+        pts = np.asarray(hook(q), dtype=float)
+        if pts.ndim == 3 and pts.shape[0] == q.shape[0] and pts.shape[2] in (2, 3):
+            return pts
+    return None
+
+
+# -- drawing ------------------------------------------------------------------------------------
+def _check_out(out: str | Path | None) -> Path | None:
+    if out is None:
+        return None
+    from .export import check_output_path
+
+    p = check_output_path(out)
+    if p.suffix.lower() not in _SUFFIXES:
+        raise InvalidInputError(f"cannot tell the picture format of {out} from its suffix "
+                                f"{p.suffix or '(none)'}; use {', '.join(_SUFFIXES)}.")
+    return p
+
+
+def _figure(width: float, height: float) -> Any:
+    try:
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise InvalidInputError(MATPLOTLIB_MISSING) from None
+    return Figure(figsize=(width, height), layout="constrained")
+
+
+def _save(fig: Any, path: Path | None) -> None:
+    if path is None:
+        return
+    try:
+        fig.savefig(path, dpi=110, metadata={"Software": "optdesign"} if path.suffix.lower() == ".png"
+                    else None)
+    except OSError as e:
+        raise InvalidInputError(f"cannot write {path}: {e.strerror or e}.") from None
+
+
+def _plans(plans: Plan | NDArray[np.float64] | Sequence[Any]) -> list[Plan]:
+    if isinstance(plans, Plan):
+        return [plans]
+    if isinstance(plans, np.ndarray):
+        return [Plan(plans)]
+    out = [p if isinstance(p, Plan) else Plan(np.asarray(p, dtype=float)) for p in plans]
+    if not out:
+        raise InvalidInputError("no plan given to plot.")
+    return out
+
+
+def _labels(plans: list[Plan], labels: Sequence[str] | None) -> list[str]:
+    if labels is None:
+        return [p.source or f"plan {i + 1}" for i, p in enumerate(plans)]
+    labels = [str(s) for s in labels]
+    if len(labels) != len(plans):
+        raise InvalidInputError(f"{len(labels)} label(s) for {len(plans)} plan(s).")
+    return labels
+
+
+def _short(label: str, width: int = 40) -> str:
+    return label if len(label) <= width else label[: width - 3] + "..."
+
+
+def plot_accuracy_map(model: KinematicModel, plans: Plan | Sequence[Plan], out: str | Path | None = None,
+                      labels: Sequence[str] | None = None, space: str = "cartesian", grid: int = 100,
+                      samples: int = 200_000, seed: int | None = 0,
+                      progress: bool | None = None) -> Picture:
+    """Draw rho, the RMS position error after calibration, over the workspace (the paper's Fig. 1).
+
+    One panel per plan, one colour scale (mm) shared by all panels, the
+    plan's measured points marked.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    plans : Plan or sequence of Plan
+    out : str or Path, optional
+        ``.png``, ``.svg`` or ``.pdf`` file to write.
+    labels : sequence of str, optional
+        Panel titles (default: each plan's source).
+    space : {"cartesian", "joint"}
+        Cartesian map (any model with two measured coordinates), or rho over
+        the joints it depends on (planar, 2 or 3 joints: a curve rho(q2) for 2
+        links, a map rho(q2, q3) for 3).
+    grid, samples, seed, progress
+        As :func:`accuracy_map`.
+
+    Returns
+    -------
+    Picture
+        ``data``: ``color_range_mm`` [min, max] of the colour scale, and per plan
+        ``rho_max_mm`` and ``rho_min_mm``.
+    """
+    path = _check_out(out)
+    plans_ = _plans(plans)
+    labels_ = _labels(plans_, labels)
+    if space not in ("cartesian", "joint"):
+        raise InvalidInputError(f"The 'space' parameter of plot_accuracy_map must be one of 'cartesian', "
+                                f"'joint'. Got {space!r} instead.")
+    k = len(plans_)
+    per_plan = []
+    if space == "joint":
+        results = [joint_space_rho(model, p) for p in plans_]
+        fig = _figure(5.0 * (1 if model.n_joints == 2 else k) + 1.0, 4.0)
+        if model.n_joints == 2:
+            ax = fig.add_subplot(1, 1, 1)
+            for (axes, rho), lab in zip(results, labels_):
+                ax.plot(np.degrees(axes[0]), rho * 1e3, label=_short(lab))
+            ax.set_xlabel(f"{model.joint_names[1]} [deg]")
+            ax.set_ylabel(r"$\rho$ [mm]")
+            ax.set_title(f"{model.name}: RMS position error after calibration")
+            ax.grid(True, alpha=0.3)
+            ax.legend()
+            lo = min(float(r.min()) for _, r in results) * 1e3
+            hi = max(float(r.max()) for _, r in results) * 1e3
+        else:
+            lo = min(float(r.min()) for _, r in results) * 1e3
+            hi = max(float(r.max()) for _, r in results) * 1e3
+            axs = [fig.add_subplot(1, k, i + 1) for i in range(k)]
+            im = None
+            for ax, (axes, rho), lab in zip(axs, results, labels_):
+                ext = [*np.degrees(axes[0][[0, -1]]), *np.degrees(axes[1][[0, -1]])]
+                im = ax.imshow(rho * 1e3, origin="lower", extent=ext, aspect="auto", vmin=lo, vmax=hi,
+                               cmap="viridis")
+                ax.set_xlabel(f"{model.joint_names[1]} [deg]")
+                ax.set_ylabel(f"{model.joint_names[2]} [deg]")
+                ax.set_title(_short(lab))
+            fig.colorbar(im, ax=axs, label=r"$\rho$ [mm]")
+        for (_, rho), lab in zip(results, labels_):
+            per_plan.append({"label": lab, "rho_max_mm": float(rho.max()) * 1e3,
+                             "rho_min_mm": float(rho.min()) * 1e3})
+    else:
+        maps = [accuracy_map(model, p, grid=grid, samples=samples, seed=seed, progress=progress)
+                for p in plans_]
+        lo = min(m.rho_min for m in maps) * 1e3
+        hi = max(m.rho_max for m in maps) * 1e3
+        fig = _figure(4.2 * k + 1.2, 4.2)
+        axs = [fig.add_subplot(1, k, i + 1) for i in range(k)]
+        im = None
+        for ax, amap, plan, lab in zip(axs, maps, plans_, labels_):
+            ext = [amap.x_edges[0], amap.x_edges[-1], amap.y_edges[0], amap.y_edges[-1]]
+            im = ax.imshow(amap.rho * 1e3, origin="lower", extent=ext, vmin=lo, vmax=hi, cmap="viridis",
+                           interpolation="nearest")
+            pts = model.measure(plan.q)
+            ax.plot(pts[:, 0], pts[:, 1], "o", ms=4, mfc="white", mec="black", mew=0.8,
+                    label="measurement poses")
+            ax.set_aspect("equal")
+            ax.set_xlabel(f"{amap.axis_names[0]} [m]")
+            ax.set_ylabel(f"{amap.axis_names[1]} [m]")
+            ax.set_title(f"{_short(lab)}\nmax $\\rho$ = {amap.rho_max * 1e3:.3g} mm", fontsize=10)
+            per_plan.append({"label": lab, "rho_max_mm": amap.rho_max * 1e3, "rho_min_mm": amap.rho_min * 1e3,
+                             "n_samples": amap.n_samples})
+        fig.colorbar(im, ax=axs, label=r"$\rho$ [mm] (worst pose in each cell)")
+        axs[0].legend(loc="lower left", fontsize=8)
+    _save(fig, path)
+    return Picture("map", fig, path, {"space": space, "color_range_mm": [lo, hi], "plans": per_plan})
+
+
+def plot_poses(model: KinematicModel, plans: Plan | Sequence[Plan], out: str | Path | None = None,
+               labels: Sequence[str] | None = None) -> Picture:
+    """Draw the poses of each plan: arm silhouettes for planar chains, measured points otherwise.
+
+    Planar chains: one polyline per pose from the base through every joint
+    (dots) to the measured point (cross), the reach circle dashed. Models with
+    a ``joint_positions`` hook are drawn the same way in 3-D; other models fall
+    back to the measured points ``model.measure(q)`` in 3-D (2-D if only two
+    coordinates are measured).
+
+    Parameters
+    ----------
+    model : KinematicModel
+    plans : Plan or sequence of Plan
+    out : str or Path, optional
+        ``.png``, ``.svg`` or ``.pdf`` file to write.
+    labels : sequence of str, optional
+
+    Returns
+    -------
+    Picture
+        ``data``: ``view`` (``"silhouettes"`` or ``"measured_points"``) and ``n_poses`` per plan.
+    """
+    path = _check_out(out)
+    plans_ = _plans(plans)
+    labels_ = _labels(plans_, labels)
+    for p in plans_:
+        evaluate(model, p)  # shape, limits, names: the usual messages
+    k = len(plans_)
+    lines = [pose_polylines(model, p.q) for p in plans_]
+    view = "silhouettes" if all(ln is not None for ln in lines) else "measured_points"
+    dims = lines[0].shape[2] if view == "silhouettes" else min(3, model.n_meas)
+    fig = _figure(4.4 * k, 4.4)
+    for i, (plan, lab, ln) in enumerate(zip(plans_, labels_, lines)):
+        ax = fig.add_subplot(1, k, i + 1, projection="3d" if dims == 3 else None)
+        colours = [f"C{j % 10}" for j in range(plan.n_poses)]
+        if view == "silhouettes":
+            for j, pts in enumerate(ln):
+                ax.plot(*pts.T, "-", color=colours[j], lw=1.4, alpha=0.85)
+                ax.plot(*pts[:-1].T, "o", color=colours[j], ms=3)
+                ax.plot(*pts[-1:].T, "x", color=colours[j], ms=6, mew=1.5)
+            ax.plot(*np.zeros((dims, 1)), "ks", ms=6)
+            if isinstance(model, PlanarModel):
+                t = np.linspace(0, 2 * np.pi, 361)
+                r = float(np.sum(model.link_lengths))
+                ax.plot(r * np.cos(t), r * np.sin(t), "--", color="0.6", lw=0.8)
+            title = f"{_short(lab)}\n{plan.n_poses} poses"
+        else:
+            pts = model.measure(plan.q)
+            ax.scatter(*pts[:, :dims].T, c=colours, s=18)
+            title = (f"{_short(lab)}\n{plan.n_poses} measured points "
+                     f"(silhouettes: planar robots only)")
+        names = list(model.meas_names[:dims]) if view == "measured_points" else ["x", "y", "z"][:dims]
+        ax.set_xlabel(f"{names[0]} [m]")
+        ax.set_ylabel(f"{names[1]} [m]")
+        if dims == 3:
+            ax.set_zlabel(f"{names[2]} [m]")
+        else:
+            ax.set_aspect("equal")
+            ax.grid(True, alpha=0.3)
+        ax.set_title(title, fontsize=10)
+    _save(fig, path)
+    return Picture("poses", fig, path, {"view": view,
+                                        "plans": [{"label": lab, "n_poses": p.n_poses}
+                                                  for p, lab in zip(plans_, labels_)]})
+
+
+def plot_std(model: KinematicModel, plans: Plan | Sequence[Plan], out: str | Path | None = None,
+             labels: Sequence[str] | None = None) -> Picture:
+    """Grouped bar chart of the predicted std of every parameter, one bar per plan.
+
+    Lengths in mm (left panel) and angles in mdeg (right panel), from
+    :func:`optdesign.evaluate`.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    plans : Plan or sequence of Plan
+    out : str or Path, optional
+        ``.png``, ``.svg`` or ``.pdf`` file to write.
+    labels : sequence of str, optional
+
+    Returns
+    -------
+    Picture
+        ``data["plans"]``: per plan, ``label``, ``std_mm`` (lengths) and ``std_mdeg`` (angles),
+        each a mapping parameter name -> std.
+    """
+    path = _check_out(out)
+    plans_ = _plans(plans)
+    labels_ = _labels(plans_, labels)
+    evs = [evaluate(model, p) for p in plans_]
+    kinds = np.array(model.param_kinds)
+    groups = [(kind, unit, factor) for kind, unit, factor in
+              (("length", "mm", 1e3), ("angle", "mdeg", np.degrees(1.0) * 1e3)) if np.any(kinds == kind)]
+    fig = _figure(max(5.0, 0.55 * len(model.param_names) * max(1, len(plans_)) ** 0.5 + 2.0), 4.0)
+    k = len(plans_)
+    width = 0.8 / k
+    per_plan: list[dict[str, Any]] = [{"label": lab, "std_mm": {}, "std_mdeg": {}} for lab in labels_]
+    for g, (kind, unit, factor) in enumerate(groups):
+        ax = fig.add_subplot(1, len(groups), g + 1)
+        idx = np.flatnonzero(kinds == kind)
+        x = np.arange(idx.size)
+        for i, (ev, lab) in enumerate(zip(evs, labels_)):
+            vals = ev.std[idx] * factor
+            ax.bar(x + (i - (k - 1) / 2) * width, vals, width, label=_short(lab, 30), color=f"C{i % 10}")
+            per_plan[i][f"std_{unit}"] = {model.param_names[j]: float(v) for j, v in zip(idx, vals)}
+        ax.set_xticks(x, [model.param_names[j] for j in idx], rotation=45 if idx.size > 8 else 0)
+        ax.set_ylabel(f"std [{unit}]")
+        ax.set_title(f"{kind} parameters", fontsize=10)
+        ax.grid(True, axis="y", alpha=0.3)
+        if g == 0:
+            ax.legend(fontsize=8)
+    fig.suptitle(f"{model.name}: predicted std of the identified parameters", fontsize=11)
+    _save(fig, path)
+    return Picture("std", fig, path, {"plans": per_plan})
