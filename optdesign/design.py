@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from ._validation import check_choice, check_int
-from .errors import InvalidInputError
+from .errors import InvalidInputError, NotIdentifiableError
 from .models import KinematicModel
 from .result import Result
 from .solvers import CRITERIA, Problem, available_methods, get_method
@@ -62,12 +62,19 @@ def design(robot: KinematicModel | str | Path, poses: int | None = None, method:
     model = as_model(robot)
     if poses is not None:
         poses = check_int(poses, "poses", "design", minimum=1)
+        need = -(-model.n_params // model.n_meas)
+        if poses < need:  # fewer measurements than parameters: no plan can identify them
+            raise NotIdentifiableError(
+                f"The 'poses' parameter of design must be an int >= {need} for {model.name!r} "
+                f"({model.n_params} parameters, {model.n_meas} measured coordinates per pose). "
+                f"Got {poses} instead.")
     criterion = check_choice(str(criterion).upper(), "criterion", "design", CRITERIA)
     if seed is not None:
         seed = check_int(seed, "seed", "design", minimum=0)
     if not isinstance(method, str) or method not in available_methods():
-        raise InvalidInputError(f"The 'method' parameter of design must be one of "
-                                f"{', '.join(repr(m) for m in available_methods())}. Got {method!r} instead.")
+        known = ", ".join(repr(m) for m in available_methods()) or "(none: no design method is installed)"
+        raise InvalidInputError(f"The 'method' parameter of design must be one of {known}. "
+                                f"Got {method!r} instead.")
     backend = get_method(method)
     if criterion not in backend.criteria:
         raise InvalidInputError(f"Method {method!r} does not optimise criterion {criterion!r}; "

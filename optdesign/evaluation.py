@@ -186,7 +186,7 @@ def format_std(value: float, kind: str) -> tuple[str, str]:
 def format_evaluation(ev: Evaluation, title: str | None = None) -> str:
     """A readable table of an evaluation (std in mm and mdeg)."""
     lines = [title or f"Plan of {ev.n_poses} poses on robot {ev.robot!r}", ""]
-    w = max(len(n) for n in ev.params)
+    w = max(len(n) for n in (*ev.params, "parameter"))
     lines.append(f"  {'parameter':<{w}}  {'std':>9}  unit")
     for name, kind, s in zip(ev.params, ev.param_kinds, ev.std):
         num, unit = format_std(float(s), kind)

@@ -37,7 +37,7 @@ import numpy as np
 from .errors import InvalidInputError, PlanError
 from .plan import Plan
 
-__all__ = ["FORMATS", "format_for", "check_output_path", "write_plan", "read_plan",
+__all__ = ["FORMATS", "format_for", "check_output_path", "check_plan_output", "write_plan", "plan_text", "read_plan",
            "plan_to_yaml", "plan_from_yaml", "YAML_NAMES_KEY", "YAML_CONFIGS_KEY"]
 
 #: Key of the joint-name list in a FIGAROH calibration-configuration file.
@@ -113,6 +113,37 @@ def check_output_path(path: str | Path) -> Path:
     if not parent.is_dir():
         raise InvalidInputError(f"cannot write {path}: directory {parent} does not exist.")
     return p
+
+
+def check_plan_output(path: str | Path, fmt: str | None = None, degrees: bool = False) -> str:
+    """Check, before any long computation, that a plan can be written to ``path``.
+
+    Parameters
+    ----------
+    path : str or Path
+    fmt : {"csv", "json", "yaml"}, optional
+        Default: from the suffix.
+    degrees : bool
+        Whether degrees were asked for (not possible in YAML).
+
+    Returns
+    -------
+    str
+        The format that :func:`write_plan` will write.
+
+    Raises
+    ------
+    InvalidInputError
+        Unknown format, degrees with YAML, or a path that cannot be written.
+    """
+    f = format_for(path, fmt)
+    if degrees and f == "yaml":
+        raise InvalidInputError(_NO_YAML_DEGREES)
+    check_output_path(path)
+    return f
+
+
+_NO_YAML_DEGREES = "FIGAROH YAML holds radians only; drop --degrees (degrees are for CSV and JSON)."
 
 
 # -- YAML (FIGAROH) ---------------------------------------------------------------------------
@@ -302,7 +333,7 @@ def plan_text(plan: Plan, fmt: str, degrees: bool = False) -> str:
             return json.dumps(d, indent=2) + "\n"
         return plan.to_json() + "\n"
     if degrees:
-        raise InvalidInputError("FIGAROH YAML holds radians only; drop --degrees (degrees are for CSV and JSON).")
+        raise InvalidInputError(_NO_YAML_DEGREES)
     return plan_to_yaml(plan)
 
 
@@ -330,7 +361,7 @@ def write_plan(plan: Plan, path: str | Path, fmt: str | None = None, degrees: bo
     InvalidInputError
         Unknown format, ``degrees`` with YAML, or a path that cannot be written.
     """
-    f = format_for(path, fmt)
+    f = check_plan_output(path, fmt, degrees)
     text = plan_text(plan, f, degrees)
     _write_text(path, text)
     return f

@@ -20,6 +20,8 @@ COMMANDS: dict[str, str] = {
     "solve": "solve",
     "evaluate": "evaluate",
     "examples": "examples",
+    "export": "export",
+    "plot": "plot",
 }
 
 EXIT_USAGE = 2
@@ -60,7 +62,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
-        parser.print_help(sys.stderr)
+        sys.stderr.write(f"optdesign: error: no command given; one of {', '.join(COMMANDS)} "
+                         "(see --help)\n")
         return EXIT_USAGE
     try:
         return int(args._run(args) or 0)

@@ -20,6 +20,7 @@ def add_robot_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_json_argument(p: argparse.ArgumentParser) -> None:
+    """``--json``: the command's result as one JSON object on stdout."""
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 

@@ -9,7 +9,8 @@ from ._common import add_json_argument, add_robot_arguments, print_json, robot_f
 
 HELP = "design the measurement poses for a robot"
 EXAMPLE = """optdesign solve --example paper-6dof --method auto --json
-optdesign solve ROBOT.toml --poses 12 --criterion A --out plan.csv"""
+optdesign solve ROBOT.toml --poses 12 --criterion A --out plan.csv
+optdesign solve --example paper-6dof --out plan.yaml     # FIGAROH calibration configurations"""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -19,8 +20,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--criterion", default="D", choices=["D", "A"], help="optimality criterion (default D)")
     p.add_argument("--poses", metavar="M", help="number of poses (default: the method's choice)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--out", metavar="PLAN", help="write the plan to this file (.csv, .json)")
-    p.add_argument("--degrees", action="store_true", help="write CSV in degrees (_deg columns)")
+    p.add_argument("--out", metavar="PLAN", help="write the plan to this file (.csv, .json, or .yaml for FIGAROH)")
+    p.add_argument("--degrees", action="store_true", help="write CSV in degrees (_deg columns), JSON as q_deg")
     add_json_argument(p)
 
 
@@ -35,16 +36,11 @@ def parse_poses(text: str | None) -> int | None:
         raise InvalidInputError(f"--poses must be an integer; got {text!r}.") from None
 
 
-def write_plan(plan, path: str, degrees: bool = False) -> None:  # noqa: ANN001
-    from ..errors import InvalidInputError
+def write_plan(plan, path: str, degrees: bool = False) -> str:  # noqa: ANN001
+    """Write ``plan`` to ``path`` (format by suffix: .csv, .json, .yaml); return the format."""
+    from ..export import write_plan as _write
 
-    try:
-        if path.lower().endswith(".json"):
-            plan.to_json(path)
-        else:
-            plan.to_csv(path, degrees=degrees)
-    except OSError as e:
-        raise InvalidInputError(f"cannot write {path}: {e.strerror or e}.") from None
+    return _write(plan, path, degrees=degrees)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,13 +48,20 @@ def run(args: argparse.Namespace) -> int:
     from ..evaluation import format_evaluation
     from ..result import STATUSES
 
+    if args.out:
+        from ..export import check_plan_output
+
+        check_plan_output(args.out, degrees=args.degrees)  # fail before solving, not after
     model = robot_from_args(args)
     res = design(model, poses=parse_poses(args.poses), method=args.method,
                  criterion=args.criterion, seed=args.seed)
     if args.out and res.plan is not None:
         write_plan(res.plan, args.out, args.degrees)
     if args.json:
-        print_json(res.to_dict())
+        d = res.to_dict()
+        if args.out and res.plan is not None:
+            d["out"] = args.out
+        print_json(d)
     else:
         print(f"method: {res.method}   status: {res.status} ({STATUSES.get(res.status, '')})")
         if res.message:

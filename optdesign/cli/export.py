@@ -1,0 +1,63 @@
+"""``optdesign export``: convert a plan to CSV, JSON or the YAML FIGAROH reads."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ._common import add_json_argument, print_json
+
+HELP = "write a plan as CSV, JSON or FIGAROH YAML (calibration_joint_configurations)"
+EXAMPLE = """optdesign export paper-6dof-eq10 --to plan.yaml
+optdesign export plan.csv --to plan_deg.csv --degrees
+optdesign export plan.yaml --format csv --to -      # to stdout"""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("plan", metavar="PLAN", help="plan file (.csv, .json, .yaml) or a shipped plan name")
+    p.add_argument("--to", required=True, metavar="OUT",
+                   help="output file; its suffix (.csv, .json, .yaml) picks the format; '-' for stdout")
+    p.add_argument("--format", choices=["csv", "json", "yaml"], help="format (overrides the suffix)")
+    p.add_argument("--degrees", action="store_true",
+                   help="CSV: _deg columns in degrees; JSON: q_deg (YAML is always radians)")
+    p.add_argument("--robot", metavar="ROBOT.toml", dest="robot",
+                   help="check the plan against this robot (joint count, names, limits) first")
+    p.add_argument("--example", metavar="NAME", help="check against a shipped example robot instead")
+    add_json_argument(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..errors import InvalidInputError
+    from ..export import check_plan_output, plan_text, write_plan
+    from ..plan import load_plan
+
+    to_stdout = args.to == "-"
+    if to_stdout:
+        if args.format is None:
+            raise InvalidInputError("--to - (stdout) needs --format csv|json|yaml.")
+        if args.json:
+            raise InvalidInputError("--to - writes the plan on stdout; it cannot be combined with --json.")
+    else:
+        check_plan_output(args.to, args.format, args.degrees)
+    plan = load_plan(args.plan)
+    if args.robot or args.example:
+        from ..errors import PlanError
+        from ._common import robot_from_args
+
+        model = robot_from_args(args)
+        model.check_plan(plan.q, "export")  # columns, finite values, joint limits
+        default = tuple(f"q{i + 1}" for i in range(model.n_joints))
+        if plan.joint_names not in (model.joint_names, default):
+            raise PlanError(f"The plan's joint names {list(plan.joint_names)} do not match the robot's "
+                            f"{list(model.joint_names)}.")
+    if to_stdout:
+        sys.stdout.write(plan_text(plan, args.format, args.degrees))
+        return 0
+    fmt = write_plan(plan, args.to, args.format, args.degrees)
+    if args.json:
+        print_json({"out": args.to, "format": fmt, "degrees": bool(args.degrees),
+                    "n_poses": plan.n_poses, "joint_names": list(plan.joint_names),
+                    "robot": plan.robot, "source": plan.source})
+    else:
+        print(f"{plan.n_poses} poses x {plan.n_joints} joints written to {args.to} ({fmt})")
+    return 0
