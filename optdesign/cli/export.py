@@ -50,6 +50,8 @@ def run(args: argparse.Namespace) -> int:
         if plan.joint_names not in (model.joint_names, default):
             raise PlanError(f"The plan's joint names {list(plan.joint_names)} do not match the robot's "
                             f"{list(model.joint_names)}.")
+        if not plan.robot:
+            plan = plan.replace(robot=model.name)
     if to_stdout:
         sys.stdout.write(plan_text(plan, args.format, args.degrees))
         return 0
