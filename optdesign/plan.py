@@ -54,7 +54,14 @@ class Plan:
         if not np.all(np.isfinite(q)):
             k, j = np.argwhere(~np.isfinite(q))[0]
             raise PlanError(f"A plan must hold finite numbers; pose {k + 1}, column {j + 1} is {q[k, j]}.")
-        names = tuple(self.joint_names) or tuple(f"q{i + 1}" for i in range(q.shape[1]))
+        if isinstance(self.joint_names, str):
+            raise PlanError(f"A plan's joint names must be a list of strings; got {self.joint_names!r}.")
+        try:
+            names = tuple(self.joint_names) or tuple(f"q{i + 1}" for i in range(q.shape[1]))
+        except TypeError:
+            raise PlanError(f"A plan's joint names must be a list of strings; got {self.joint_names!r}.") from None
+        if not all(isinstance(n, str) and n for n in names):
+            raise PlanError(f"A plan's joint names must be non-empty strings; got {list(names)}.")
         if len(names) != q.shape[1]:
             raise PlanError(f"A plan with {q.shape[1]} columns needs {q.shape[1]} joint names; got {len(names)}.")
         object.__setattr__(self, "q", readonly(q))
@@ -105,6 +112,7 @@ class Plan:
                 raise PlanError(f"Cannot read plan file {where}: {e.strerror or e}.") from None
             except UnicodeDecodeError:
                 raise PlanError(f"Plan file {where} is not a text file.") from None
+        text = text.removeprefix("\ufeff")  # the byte-order mark spreadsheet programs put first
         meta: dict[str, str] = {}
         lines = []
         for line in text.splitlines():
@@ -118,7 +126,9 @@ class Plan:
                 lines.append(s)
         if not lines:
             raise PlanError(f"Plan file {where} has no header line of joint names.")
-        rows = list(csv.reader(lines))
+        # Spreadsheets in many locales separate with ';' (the comma being the decimal mark there).
+        delimiter = ";" if ";" in lines[0] and "," not in lines[0] else ","
+        rows = list(csv.reader(lines, delimiter=delimiter))
         header = [h.strip() for h in rows[0]]
         try:
             [float(h) for h in header]
@@ -175,7 +185,7 @@ class Plan:
         else:
             raise PlanError(f"{where}: a JSON plan needs a 'q' key (radians) or 'q_deg'.")
         try:
-            return cls(q, tuple(d.get("joint_names", ())), robot=str(d.get("robot", "")),
+            return cls(q, d.get("joint_names", ()), robot=str(d.get("robot", "")),
                        source=str(d.get("source", where)))
         except PlanError as e:
             raise PlanError(f"{where}: {e}") from None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -169,3 +170,33 @@ def test_yaml_of_a_solved_plan_matches_the_robot(tmp_path: Path) -> None:
     assert back.robot == model.name
     assert np.array_equal(back.q, q)
     assert "calibration_joint_configurations" in plan_to_yaml(back)
+
+
+def test_spreadsheet_csv_with_bom_and_semicolons(tmp_path: Path) -> None:
+    # Excel writes a byte-order mark, and ';' separators where ',' is the decimal mark
+    p = tmp_path / "excel.csv"
+    p.write_bytes("\ufeffq1_deg;q2_deg\n0;90\n0;-90\n".encode())
+    plan = load_plan(p)
+    assert plan.joint_names == ("q1", "q2")
+    assert np.allclose(plan.q, [[0, np.pi / 2], [0, -np.pi / 2]])
+
+
+@pytest.mark.parametrize("names", ["7", "\"q1\"", "[1, 2]", "[\"\", \"b\"]"])
+def test_json_plan_with_bad_joint_names(tmp_path: Path, names: str) -> None:
+    p = tmp_path / "bad.json"
+    p.write_text(f'{{"q": [[0.0, 1.0]], "joint_names": {names}}}')
+    with pytest.raises(PlanError, match="joint names"):
+        load_plan(p)
+
+
+def test_without_pyyaml_writing_works_and_reading_says_what_to_install(tmp_path: Path,
+                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    plan = awkward_plan(np.random.default_rng(9))
+    with_pyyaml = plan_to_yaml(plan)
+    monkeypatch.setitem(sys.modules, "yaml", None)  # as if PyYAML were not installed
+    p = tmp_path / "p.yaml"
+    assert plan_to_yaml(plan, p) == with_pyyaml
+    with pytest.raises(InvalidInputError, match=r"pip install 'optdesign-calib\[yaml\]'"):
+        load_plan(p)
+    monkeypatch.undo()
+    assert load_plan(p).q.tobytes() == plan.q.tobytes()
