@@ -321,7 +321,19 @@ def _read_text(path: str | Path) -> str:
 
 
 def plan_text(plan: Plan, fmt: str, degrees: bool = False) -> str:
-    """The text of ``plan`` in format ``fmt`` (see :func:`write_plan`)."""
+    """The text of ``plan`` in format ``fmt``, as :func:`write_plan` would write it.
+
+    Parameters
+    ----------
+    plan : Plan
+    fmt : {"csv", "json", "yaml"}
+    degrees : bool
+        CSV: ``_deg`` columns; JSON: ``q_deg``; not allowed for YAML.
+
+    Returns
+    -------
+    str
+    """
     fmt = format_for("", fmt)
     if fmt == "csv":
         return plan.to_csv(degrees=degrees)

@@ -143,7 +143,8 @@ def accuracy_map(model: KinematicModel, plan: Plan | NDArray[np.float64], grid: 
     Poses are drawn inside the joint limits (a regular grid for 2-link planar
     arms, random poses otherwise); each cell of a ``grid`` x ``grid`` map holds
     the largest rho of the poses whose measured point (first two measured
-    coordinates, e.g. x and y) falls in it. For planar chains rho is computed
+    coordinates, e.g. x and y; for a 3-D point that is a top view, the worst
+    over the height) falls in it. For planar chains rho is computed
     once per (q2..qn) and reused for several q1, since it does not depend on q1.
 
     Parameters

@@ -14,6 +14,7 @@ optdesign export plan.yaml --format csv --to -      # to stdout"""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``optdesign export`` to ``p``."""
     p.add_argument("plan", metavar="PLAN", help="plan file (.csv, .json, .yaml) or a shipped plan name")
     p.add_argument("--to", required=True, metavar="OUT",
                    help="output file; its suffix (.csv, .json, .yaml) picks the format; '-' for stdout")
@@ -27,6 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``optdesign export``; return the exit code (errors are raised as OptdesignError)."""
     from ..errors import InvalidInputError
     from ..export import check_plan_output, plan_text, write_plan
     from ..plan import load_plan

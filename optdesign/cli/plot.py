@@ -13,6 +13,7 @@ optdesign plot std ROBOT.toml --plan a.csv --plan b.yaml --label A --label B --o
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``optdesign plot`` to ``p``."""
     p.add_argument("kind", choices=["map", "poses", "std"], metavar="KIND",
                    help="map (rho over the workspace, the paper's Fig. 1), poses, or std")
     add_robot_arguments(p)
@@ -30,6 +31,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``optdesign plot``; return the exit code (errors are raised as OptdesignError)."""
     from ..plan import load_plan
     from ..plot import _check_out, plot_accuracy_map, plot_poses, plot_std
 
