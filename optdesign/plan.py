@@ -130,12 +130,9 @@ class Plan:
         delimiter = ";" if ";" in lines[0] and "," not in lines[0] else ","
         rows = list(csv.reader(lines, delimiter=delimiter))
         header = [h.strip() for h in rows[0]]
-        try:
-            [float(h) for h in header]
+        if all(_is_number(h) for h in header):
             raise PlanError(f"Plan file {where} must start with a header of joint names; "
                             f"its first line is numbers.")
-        except ValueError:
-            pass
         data = []
         for i, r in enumerate(rows[1:], start=2):
             if len(r) != len(header):
@@ -222,6 +219,14 @@ class Plan:
         if not isinstance(d, dict):
             raise PlanError(f"Plan file {where} must hold a JSON object.")
         return cls.from_dict(d, where)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def load_plan(path: str | Path) -> Plan:
