@@ -1,4 +1,4 @@
-"""The Plan value: a set of measurement poses, and its CSV / JSON I/O.
+"""The Plan value: a set of measurement poses, and its CSV / JSON I/O (YAML in :mod:`optdesign.export`).
 
 CSV layout: optional ``# key: value`` metadata lines (``robot``, ``source``),
 then a header of joint names, then one row per pose, radians. A header whose
@@ -54,7 +54,14 @@ class Plan:
         if not np.all(np.isfinite(q)):
             k, j = np.argwhere(~np.isfinite(q))[0]
             raise PlanError(f"A plan must hold finite numbers; pose {k + 1}, column {j + 1} is {q[k, j]}.")
-        names = tuple(self.joint_names) or tuple(f"q{i + 1}" for i in range(q.shape[1]))
+        if isinstance(self.joint_names, str):
+            raise PlanError(f"A plan's joint names must be a list of strings; got {self.joint_names!r}.")
+        try:
+            names = tuple(self.joint_names) or tuple(f"q{i + 1}" for i in range(q.shape[1]))
+        except TypeError:
+            raise PlanError(f"A plan's joint names must be a list of strings; got {self.joint_names!r}.") from None
+        if not all(isinstance(n, str) and n for n in names):
+            raise PlanError(f"A plan's joint names must be non-empty strings; got {list(names)}.")
         if len(names) != q.shape[1]:
             raise PlanError(f"A plan with {q.shape[1]} columns needs {q.shape[1]} joint names; got {len(names)}.")
         object.__setattr__(self, "q", readonly(q))
@@ -103,6 +110,9 @@ class Plan:
                 text = Path(path).read_text()
             except OSError as e:
                 raise PlanError(f"Cannot read plan file {where}: {e.strerror or e}.") from None
+            except UnicodeDecodeError:
+                raise PlanError(f"Plan file {where} is not a text file.") from None
+        text = text.removeprefix("\ufeff")  # the byte-order mark spreadsheet programs put first
         meta: dict[str, str] = {}
         lines = []
         for line in text.splitlines():
@@ -116,7 +126,9 @@ class Plan:
                 lines.append(s)
         if not lines:
             raise PlanError(f"Plan file {where} has no header line of joint names.")
-        rows = list(csv.reader(lines))
+        # Spreadsheets in many locales separate with ';' (the comma being the decimal mark there).
+        delimiter = ";" if ";" in lines[0] and "," not in lines[0] else ","
+        rows = list(csv.reader(lines, delimiter=delimiter))
         header = [h.strip() for h in rows[0]]
         if all(_is_number(h) for h in header):
             raise PlanError(f"Plan file {where} must start with a header of joint names; "
@@ -170,10 +182,27 @@ class Plan:
         else:
             raise PlanError(f"{where}: a JSON plan needs a 'q' key (radians) or 'q_deg'.")
         try:
-            return cls(q, tuple(d.get("joint_names", ())), robot=str(d.get("robot", "")),
+            return cls(q, d.get("joint_names", ()), robot=str(d.get("robot", "")),
                        source=str(d.get("source", where)))
         except PlanError as e:
             raise PlanError(f"{where}: {e}") from None
+
+    # -- YAML (FIGAROH) ------------------------------------------------------------------
+    def to_yaml(self, path: str | Path | None = None) -> str:
+        """Write the plan as FIGAROH calibration configurations (YAML, radians); return the text.
+
+        See :func:`optdesign.export.plan_to_yaml`.
+        """
+        from .export import plan_to_yaml
+
+        return plan_to_yaml(self, path)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> "Plan":
+        """Read FIGAROH calibration configurations (YAML); see :func:`optdesign.export.plan_from_yaml`."""
+        from .export import plan_from_yaml
+
+        return plan_from_yaml(path)
 
     @classmethod
     def from_json(cls, path: str | Path) -> "Plan":
@@ -183,6 +212,8 @@ class Plan:
             d = json.loads(Path(path).read_text())
         except OSError as e:
             raise PlanError(f"Cannot read plan file {where}: {e.strerror or e}.") from None
+        except UnicodeDecodeError:
+            raise PlanError(f"Plan file {where} is not a text file.") from None
         except json.JSONDecodeError as e:
             raise PlanError(f"Plan file {where} is not valid JSON: {e.msg} (line {e.lineno}).") from None
         if not isinstance(d, dict):
@@ -199,7 +230,7 @@ def _is_number(text: str) -> bool:
 
 
 def load_plan(path: str | Path) -> Plan:
-    """Read a plan from ``.csv`` or ``.json`` (by suffix), or a shipped example plan by name."""
+    """Read a plan from ``.csv``, ``.json`` or ``.yaml`` (by suffix), or a shipped example plan by name."""
     p = Path(path)
     if not p.exists():
         from .robots import example_plan_path
@@ -211,4 +242,6 @@ def load_plan(path: str | Path) -> Plan:
         p = shipped
     if p.suffix.lower() == ".json":
         return Plan.from_json(p)
+    if p.suffix.lower() in (".yaml", ".yml"):
+        return Plan.from_yaml(p)
     return Plan.from_csv(p)
