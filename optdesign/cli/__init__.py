@@ -19,6 +19,7 @@ __all__ = ["main", "COMMANDS"]
 COMMANDS: dict[str, str] = {
     "solve": "solve",
     "evaluate": "evaluate",
+    "pattern": "pattern",
     "examples": "examples",
 }
 

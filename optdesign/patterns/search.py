@@ -1,0 +1,521 @@
+"""``pattern_plan``: the paper's patterns, properties and rules as an automatic plan generator.
+
+The search, for an n-link planar chain with joint limits:
+
+1. *Decompositions* (Property 3). The n - 1 columns q_2..q_n are split into
+   blocks, each one of the patterns (5)-(9) (1, 1, 2, 2 and 3 columns), and
+   the blocks are composed; the pose count is the product of the blocks'
+   counts. Each column needs a joint range of at least its covering arc (pi
+   for the two-valued columns of (5), (8), (9); 4pi/3 for the three-valued
+   columns of (6), (7)). A multiset of blocks fits the robot iff, sorted
+   from the widest, every needed arc is at most the matching joint range.
+2. *Permutation* (Property 2, Rule 1). Among the orders of the blocks along
+   the chain, the first (in equation order) that needs the fewest joints
+   moved; joints that cannot host a three-valued column are swapped with
+   the nearest joint that can.
+3. *Free angles* (Rules 3-4). Each column's base angle centres the column
+   inside its joint's limits (mod 2 pi); tied angles (beta2 = beta1 of
+   (8), (9)) take the choice that needs the least range; every alpha (q_1,
+   absent from eq. 4) is the middle of q_1's range.
+4. *Pose count* (Property 1). Without ``poses``, the smallest product. With
+   ``poses=M``, a union of single constructions whose counts sum to M,
+   with as few parts as possible; the counts reachable that way are reported.
+5. *Rule 2*. A joint of q_2..q_n whose range is below pi admits no plan
+   satisfying eq. (4) at all (its column's unit vectors lie in an open
+   half-circle). The result then carries the Rule-2 plan: the same
+   construction with each such joint on a two-valued column set at its two
+   limits, the seed for numerical designers.
+
+Everything that depends only on n (the decompositions, their symbolic
+compositions) is cached, so a call costs about a millisecond even for n = 12.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
+from types import MappingProxyType
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validation import check_int, readonly
+from ..criteria import eq4_residual
+from ..errors import InvalidInputError
+from ..models import KinematicModel, PlanarModel
+from ..plan import Plan
+from .library import PATTERNS
+from .rules import ARC_TOL, covering_arc, fit_base, squeeze_into_limits, wrap_into_limits
+from .symbolic import SymbolicPlan, display_name
+
+__all__ = ["pattern_plan", "PatternResult", "PatternPart", "MIN_LINKS", "MAX_LINKS",
+           "EQ4_TOL", "column_bases"]
+
+MIN_LINKS, MAX_LINKS = 2, 12
+#: A plan "satisfies eq. (4)" when its residual is at most this.
+EQ4_TOL = 1e-9
+#: Orders of the blocks tried when choosing the permutation (beyond it: the first order).
+_MAX_ORDERS = 720
+_LETTERS = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
+
+
+# -- the blocks: patterns (5)-(9) and the joint range each column needs -------------------------------
+def column_bases(sym: SymbolicPlan) -> tuple[tuple[str, NDArray[np.float64]], ...]:
+    """Per column 2..n: the base free angle and the offsets (rad) from it, once the ties are applied.
+
+    Every column of the paper's patterns, and of their compositions and
+    permutations, is ``base + offset_k`` with one base angle per column.
+    """
+    coefs = sym.forms[..., 1:] @ sym.tie_matrix()
+    out = []
+    for j in range(1, sym.n_links):
+        used = np.flatnonzero(np.any(coefs[:, j] != 0, axis=0))
+        if used.size != 1 or not np.all(coefs[:, j, used[0]] == 1):
+            raise ValueError(f"column {j + 1} of {sym.name} is not 'one base angle + offsets'")
+        out.append((sym.symbols[used[0]], readonly(np.pi * sym.forms[:, j, 0])))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class _Block:
+    eq: int
+    n_cols: int
+    n_poses: int
+    arcs: tuple[float, ...]
+
+
+_BLOCKS: dict[int, _Block] = {
+    eq: _Block(eq, p.n_links - 1, p.n_poses, tuple(covering_arc(o)[0] for _, o in column_bases(p)))
+    for eq, p in PATTERNS.items()}
+
+
+@lru_cache(maxsize=None)
+def _multisets(n_cols: int) -> tuple[tuple[int, ...], ...]:
+    """Every multiset of blocks (sorted tuple of equation numbers) with ``n_cols`` columns in all."""
+    eqs = sorted(_BLOCKS)
+    out: list[tuple[int, ...]] = []
+
+    def grow(prefix: tuple[int, ...], left: int, start: int) -> None:
+        if left == 0:
+            out.append(prefix)
+            return
+        for i in range(start, len(eqs)):
+            if _BLOCKS[eqs[i]].n_cols <= left:
+                grow(prefix + (eqs[i],), left - _BLOCKS[eqs[i]].n_cols, i)
+
+    grow((), n_cols, 0)
+    return tuple(out)
+
+
+@lru_cache(maxsize=None)
+def _table_of(n_cols: int) -> tuple[tuple[tuple[int, ...], ...], NDArray[np.int64], NDArray[np.float64],
+                                    NDArray[np.float64]]:
+    """For every multiset: pose count, needed arcs sorted widest first, and its preference key."""
+    sets = _multisets(n_cols)
+    counts = np.array([math.prod(_BLOCKS[e].n_poses for e in ms) for ms in sets], dtype=np.int64)
+    arcs = np.array([np.sort(np.concatenate([_BLOCKS[e].arcs for e in ms]))[::-1] for ms in sets])
+    # Fewest blocks (the paper's own patterns), then the least total range needed.
+    pref = np.array([len(ms) for ms in sets]) * 100.0 + arcs.sum(axis=1)
+    return sets, counts, arcs, pref
+
+
+def _generators(ranges: NDArray[np.float64]) -> dict[int, tuple[int, ...]]:
+    """Pose count -> the preferred multiset of blocks that fits joints with these ranges (q_2..q_n)."""
+    sets, counts, arcs, pref = _table_of(ranges.size)
+    fits = np.all(np.sort(ranges)[::-1][None, :] >= arcs - ARC_TOL, axis=1)
+    best: dict[int, tuple[int, ...]] = {}
+    for i in np.flatnonzero(fits)[np.lexsort((pref[fits], counts[fits]))]:
+        best.setdefault(int(counts[i]), sets[i])
+    return best
+
+
+# -- the permutation (Property 2, Rule 1) --------------------------------------------------------------------
+def _assign(arcs: NDArray[np.float64], ranges: NDArray[np.float64]) -> tuple[NDArray[np.intp], int]:
+    """Joint for each column (0-based over q_2..q_n) and the number of joints moved.
+
+    Starts from the identity; a column whose joint is too narrow swaps joints
+    with the nearest column whose joint is wide enough and that can take the
+    narrow one. With the two arcs of the paper's patterns (pi, 4pi/3) such a
+    swap always exists when the multiset fits, and each swap moves the fewest
+    joints; otherwise (not reached by the library) joints are matched by rank.
+    """
+    N = arcs.size
+    joint = np.arange(N)
+    for c in np.argsort(-arcs, kind="stable"):
+        if ranges[joint[c]] >= arcs[c] - ARC_TOL:
+            continue
+        donors = [d for d in np.argsort(np.abs(np.arange(N) - c), kind="stable")
+                  if ranges[joint[d]] >= arcs[c] - ARC_TOL and ranges[joint[c]] >= arcs[d] - ARC_TOL
+                  and ranges[joint[d]] >= arcs[d] - ARC_TOL and d != c]
+        if not donors:
+            joint = np.empty(N, dtype=np.intp)
+            joint[np.argsort(-arcs, kind="stable")] = np.argsort(-ranges, kind="stable")
+            break
+        d = donors[0]
+        joint[c], joint[d] = joint[d], joint[c]
+    return joint, int(np.sum(joint != np.arange(N)))
+
+
+def _orders(blocks: tuple[int, ...]) -> list[tuple[int, ...]]:
+    """Distinct orders of a multiset of blocks, in lexicographic order (at most _MAX_ORDERS)."""
+    seen: dict[tuple[int, ...], None] = {}
+    for perm in itertools.permutations(blocks):
+        seen.setdefault(perm, None)
+        if len(seen) >= _MAX_ORDERS:
+            break
+    return sorted(seen)
+
+
+def _arrange(blocks: tuple[int, ...], ranges: NDArray[np.float64]) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The block order along the chain and the permutation ``order`` (for :meth:`SymbolicPlan.permute`)."""
+    best: tuple[int, tuple[int, ...], NDArray[np.intp]] | None = None
+    for seq in _orders(blocks):
+        arcs = np.concatenate([_BLOCKS[e].arcs for e in seq])
+        joint, moved = _assign(arcs, ranges)
+        if best is None or moved < best[0]:
+            best = (moved, seq, joint)
+        if moved == 0:
+            break
+    assert best is not None
+    _, seq, joint = best
+    order = np.zeros(ranges.size + 1, dtype=np.intp)
+    order[1 + joint] = 1 + np.arange(ranges.size)
+    return seq, tuple(int(i) for i in order)
+
+
+@lru_cache(maxsize=256)
+def _composed(seq: tuple[int, ...]) -> tuple[SymbolicPlan, tuple[tuple[str, NDArray[np.float64]], ...]]:
+    """The composition of the blocks ``seq`` (free angles tagged A, B, ... by block) and its column bases."""
+    if len(seq) == 1:
+        sym = PATTERNS[seq[0]]
+    else:
+        sym = PATTERNS[seq[0]].rename(_LETTERS[0])
+        for b, eq in enumerate(seq[1:], start=1):
+            sym = sym.compose(PATTERNS[eq].rename(_LETTERS[b]))
+    return sym, column_bases(sym)
+
+
+# -- results -----------------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class PatternPart:
+    """One construction: a composition of patterns, permuted, with its free angles fixed.
+
+    Attributes
+    ----------
+    blocks : tuple of int
+        The paper's equation numbers, in chain order (``(7, 9)``: pattern (7)
+        on links 1-3, pattern (9) on a virtual link + links 4-6).
+    order : tuple of int
+        The permutation (Property 2): joint j (0-based) takes column
+        ``order[j]`` of the composition.
+    symbolic : SymbolicPlan
+        The permuted composition: column j is joint j.
+    free_angles : mapping str -> float
+        Every free angle of ``symbolic``, radians (internal names such as
+        ``"B.beta1"``; see :func:`~optdesign.patterns.symbolic.display_name`).
+    q : ndarray (m, n)
+        The poses, radians, inside the joint limits (Rule-2 joints squeezed).
+    squeezed : tuple of int
+        Joints (0-based) set at their limits by Rule 2.
+    """
+
+    blocks: tuple[int, ...]
+    order: tuple[int, ...]
+    symbolic: SymbolicPlan
+    free_angles: Mapping[str, float]
+    q: NDArray[np.float64]
+    squeezed: tuple[int, ...] = ()
+
+    @property
+    def n_poses(self) -> int:
+        """Number of poses."""
+        return int(self.q.shape[0])
+
+    @property
+    def decomposition(self) -> str:
+        """``"(7) x (9)"``."""
+        return " x ".join(f"({e})" for e in self.blocks)
+
+
+@dataclass(frozen=True, eq=False)
+class PatternResult:
+    """What :func:`pattern_plan` returns.
+
+    Attributes
+    ----------
+    status : str
+        ``"optimal"`` (``plan`` satisfies eq. 4 inside the limits),
+        ``"rule2"`` (no plan can: see ``rule2_plan``) or ``"infeasible"``
+        (the requested pose count is not reachable by the constructions).
+    plan : Plan or None
+        Inside the limits, eq. (4) residual <= :data:`EQ4_TOL`; None unless optimal.
+    rule2_plan : Plan or None
+        The Rule-2 plan (joints narrower than pi at their limits); None unless rule2.
+    failing_joints : tuple of str
+        Joints whose range is below pi (Rule 2).
+    failing_conditions : tuple of str
+        The eq. (4) conditions the Rule-2 plan violates, e.g.
+        ``"q2+q3: |sum| = 0.52"``.
+    decomposition : tuple of str
+        Per part: ``"(7) x (9)"``.
+    permutation : tuple of int
+        Of the first part: joint j (0-based) takes column ``permutation[j]``
+        of the composition.
+    free_angles : mapping str -> float
+        Of the first part, radians.
+    reachable_poses : tuple of int
+        Pose counts this robot reaches with eq. (4) satisfied (up to a limit,
+        see ``reach_limit``); empty under Rule 2.
+    generators : tuple of int
+        Pose counts of single constructions (no superposition).
+    reach_limit : int
+        ``reachable_poses`` lists counts up to this.
+    parts : tuple of PatternPart
+        The superposed constructions (one unless ``poses`` asked for a union).
+    message : str
+        One paragraph on the status.
+    model : PlanarModel or None
+        The robot.
+    explanation : str
+        (Computed on first access.) The decomposition, permutation, symbolic
+        table and free angles, in the form of the paper's (10)-(11).
+    """
+
+    status: str
+    plan: Plan | None
+    rule2_plan: Plan | None
+    failing_joints: tuple[str, ...]
+    failing_conditions: tuple[str, ...]
+    decomposition: tuple[str, ...]
+    permutation: tuple[int, ...]
+    free_angles: Mapping[str, float]
+    reachable_poses: tuple[int, ...]
+    generators: tuple[int, ...]
+    reach_limit: int
+    parts: tuple[PatternPart, ...] = field(default=())
+    message: str = ""
+    model: PlanarModel | None = field(default=None, repr=False)
+
+    @cached_property
+    def explanation(self) -> str:
+        """The decomposition, permutation, table and free angles as text (paper's (10)-(11))."""
+        from .explain import explain
+
+        return explain(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (angles in degrees under ``*_deg`` keys, plans in radians)."""
+        first = self.parts[0] if self.parts else None
+        return {
+            "status": self.status,
+            "message": self.message,
+            "decomposition": list(self.decomposition),
+            "permutation": list(self.permutation),
+            "free_angles_deg": {display_name(k): math.degrees(v) for k, v in self.free_angles.items()},
+            "failing_joints": list(self.failing_joints),
+            "failing_conditions": list(self.failing_conditions),
+            "reachable_poses": list(self.reachable_poses),
+            "reach_limit": self.reach_limit,
+            "generators": list(self.generators),
+            "table": None if first is None else first.symbolic.table(),
+            "parts": [{"decomposition": p.decomposition, "permutation": list(p.order), "n_poses": p.n_poses}
+                      for p in self.parts],
+            "plan": None if self.plan is None else self.plan.to_dict(),
+            "rule2_plan": None if self.rule2_plan is None else self.rule2_plan.to_dict(),
+        }
+
+
+# -- building one part ---------------------------------------------------------------------------------------------
+def _build_part(blocks: tuple[int, ...], model: PlanarModel, ranges: NDArray[np.float64]) -> PatternPart:
+    seq, order = _arrange(blocks, ranges)
+    sym, bases = _composed(seq)
+    sym = sym.permute(order)
+    lo, hi = model.lower, model.upper
+    values: dict[str, float] = {a: 0.5 * (lo[0] + hi[0]) for a in sym.alphas}
+    squeezed: list[int] = []
+    columns: dict[int, NDArray[np.float64]] = {}
+    for j in range(1, model.n_joints):
+        base_name, offsets = bases[order[j] - 1]
+        base = fit_base(offsets, lo[j], hi[j])
+        if base is None:  # Rule 2: this joint's range is below the column's arc
+            squeezed.append(j)
+            columns[j] = squeeze_into_limits(offsets, lo[j], hi[j])
+            base = float(columns[j][0] - offsets[0])
+        values[base_name] = base
+    for a, b in sym.ties:
+        values[a] = values[b]
+    q = sym.evaluate(values)
+    for j in range(model.n_joints):
+        col = columns.get(j)
+        if col is None:
+            col = wrap_into_limits(q[:, j], lo[j], hi[j])
+            if col is None:  # fit_base guarantees a fit; reaching here is a bug
+                raise AssertionError(f"pattern column {j + 1} does not fit its joint")
+        q[:, j] = col
+    free = MappingProxyType({s: float(np.mod(values[s] + np.pi, 2 * np.pi) - np.pi) for s in sym.symbols})
+    return PatternPart(seq, order, sym, free, readonly(q), tuple(squeezed))
+
+
+def _split(target: int, counts: list[int]) -> list[int] | None:
+    """``target`` as a sum of ``counts`` (repeats allowed) with the fewest terms, or None."""
+    inf = target + 1
+    best = [0] + [inf] * target
+    last = [0] * (target + 1)
+    for v in range(1, target + 1):
+        for c in counts:
+            if c <= v and best[v - c] + 1 < best[v]:
+                best[v], last[v] = best[v - c] + 1, c
+    if best[target] >= inf:
+        return None
+    out, v = [], target
+    while v:
+        out.append(last[v])
+        v -= last[v]
+    return sorted(out, reverse=True)
+
+
+@lru_cache(maxsize=1024)
+def _reachable(counts: tuple[int, ...], limit: int) -> tuple[int, ...]:
+    """Sums of ``counts`` (repeats allowed) up to ``limit``: Property 1's reachable pose counts."""
+    mask = (1 << (limit + 1)) - 1
+    reach = 1  # bit v set: v poses reachable (v = 0: the empty plan, dropped below)
+    while True:
+        grown = reach
+        for c in counts:
+            grown |= (reach << c) & mask
+        if grown == reach:
+            break
+        reach = grown
+    return tuple(v for v in range(1, limit + 1) if reach >> v & 1)
+
+
+def compact_counts(counts: tuple[int, ...], limit: int) -> str:
+    """``(2, 3, 4, ..., 64)`` -> ``"2-64"``; a run that reaches ``limit`` ends in ``"..."``."""
+    if not counts:
+        return "none"
+    runs: list[list[int]] = [[counts[0], counts[0]]]
+    for c in counts[1:]:
+        if c == runs[-1][1] + 1:
+            runs[-1][1] = c
+        else:
+            runs.append([c, c])
+    text = ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in runs)
+    return text + (" and on" if runs[-1][1] == limit and runs[-1][0] < limit else "")
+
+
+def _condition_residuals(q: NDArray[np.float64], names: tuple[str, ...]) -> list[str]:
+    """The eq. (4) conditions ``q_j + .. + q_i`` that ``q`` violates, as text."""
+    out = []
+    n = q.shape[1]
+    for j in range(1, n):
+        for i in range(j, n):
+            # A two-column plan [q_1, q_j + .. + q_i] has exactly condition (j, i) as its eq. (4).
+            r = eq4_residual(np.column_stack([q[:, 0], q[:, j:i + 1].sum(axis=1)]))
+            if r > EQ4_TOL:
+                out.append(f"{'+'.join(names[j:i + 1])}: residual {r:.3g}")
+    return out
+
+
+def _as_planar(robot: Any) -> PlanarModel:
+    from ..design import as_model
+
+    model = robot if isinstance(robot, KinematicModel) else as_model(robot)
+    if not isinstance(model, PlanarModel):
+        raise InvalidInputError(f"The 'robot' parameter of pattern_plan must be a planar chain "
+                                f"(kind = \"planar\"); got a {type(model).__name__}. The paper's patterns "
+                                "hold for planar chains only.")
+    if not MIN_LINKS <= model.n_joints <= MAX_LINKS:
+        raise InvalidInputError(f"The 'robot' parameter of pattern_plan must have {MIN_LINKS} to {MAX_LINKS} "
+                                f"links. Got {model.n_joints} instead.")
+    return model
+
+
+def pattern_plan(robot: PlanarModel | str, poses: int | None = None, *,
+                 reach_limit: int | None = None) -> PatternResult:
+    """A plan satisfying the seed paper's eq. (4) inside the joint limits, built from its patterns.
+
+    Parameters
+    ----------
+    robot : PlanarModel or str
+        A planar chain of 2 to 12 links (or a robot file / shipped example name).
+    poses : int, optional
+        Number of poses. None: the smallest count the constructions reach.
+    reach_limit : int, optional
+        ``reachable_poses`` lists counts up to this (default
+        ``max(64, 2 * smallest, poses)``).
+
+    Returns
+    -------
+    PatternResult
+        ``status`` is ``"optimal"`` (``plan`` is set), ``"rule2"``
+        (``rule2_plan`` is set) or ``"infeasible"`` (``poses`` not reachable;
+        see ``reachable_poses``).
+
+    Examples
+    --------
+    >>> from optdesign import load_example
+    >>> res = pattern_plan(load_example("paper-6dof"))
+    >>> res.status, res.plan.n_poses, res.decomposition
+    ('optimal', 12, ('(7) x (9)',))
+    """
+    model = _as_planar(robot)
+    if poses is not None:
+        poses = check_int(poses, "poses", "pattern_plan", minimum=1)
+    ranges_all = model.upper - model.lower
+    narrow = [j for j in range(1, model.n_joints) if ranges_all[j] < np.pi - ARC_TOL]
+    # Narrow joints can only be squeezed onto a two-valued column: plan for them as if their range were pi.
+    ranges = np.maximum(ranges_all[1:], np.where(np.isin(np.arange(1, model.n_joints), narrow), np.pi, 0.0))
+    gens = _generators(ranges)
+    counts = sorted(gens)
+    smallest = counts[0]  # binary blocks fit any range >= pi, so there is always one
+    limit = reach_limit if reach_limit is not None else max(64, 2 * smallest, poses or 0)
+    reachable = _reachable(tuple(counts), limit)
+    names = model.joint_names
+
+    if poses is None:
+        split: list[int] | None = [smallest]
+    else:
+        split = _split(poses, counts)
+    if split is None:
+        what = "with eq. (4) satisfied" if not narrow else "as Rule-2 seeds"
+        msg = (f"{poses} poses are not reachable by the paper's constructions for {model.name!r} {what}; "
+               f"reachable counts up to {limit}: {compact_counts(reachable, limit)} "
+               f"(single constructions: {', '.join(map(str, counts[:12]))}"
+               f"{', ...' if len(counts) > 12 else ''}).")
+        if not narrow:
+            return PatternResult("infeasible", None, None, (), (), (), (), MappingProxyType({}),
+                                 reachable, tuple(counts), limit, (), msg, model)
+        split = [smallest]
+
+    built = {c: _build_part(gens[c], model, ranges) for c in set(split)}
+    parts = tuple(built[c] for c in split)
+    q = np.concatenate([p.q for p in parts], axis=0)
+    source = "pattern " + " + ".join(p.decomposition for p in parts)
+    plan = Plan(q, names, robot=model.name, source=source)
+    first = parts[0]
+    common = dict(decomposition=tuple(p.decomposition for p in parts), permutation=first.order,
+                  free_angles=first.free_angles, generators=tuple(counts), reach_limit=limit, parts=parts,
+                  model=model)
+    if narrow:
+        fails = tuple(_condition_residuals(q, names))
+        joints = tuple(names[j] for j in narrow)
+        why = "; ".join(f"{names[j]} has range {math.degrees(ranges_all[j]):.6g} deg < 180 deg" for j in narrow)
+        msg = (f"Rule 2: {why}, so no plan satisfies eq. (4) (the values of such a joint lie in an open "
+               f"half-circle, and unit vectors there never sum to zero). The Rule-2 plan "
+               f"({plan.n_poses} poses, {source}) sets {', '.join(joints)} at "
+               f"{'its' if len(joints) == 1 else 'their'} limits; "
+               f"it violates {len(fails)} condition(s) of eq. (4).")
+        if poses is not None and sum(split) != poses:
+            msg += f" ({poses} poses are not reachable by the constructions; the seed has {plan.n_poses}.)"
+        return PatternResult("rule2", None, plan.replace(source=source + " (Rule 2)"), joints, fails,
+                             reachable_poses=(), message=msg, **common)
+    else:
+        resid = eq4_residual(q)
+        if resid > EQ4_TOL:  # every construction satisfies eq. (4) exactly; reaching here is a bug
+            raise AssertionError(f"pattern plan has eq. (4) residual {resid:.3g}")
+        msg = (f"eq. (4) holds (residual {resid:.1e}) with {plan.n_poses} poses inside the joint limits: "
+               f"{source}.")
+    return PatternResult("optimal", plan, None, (), (), reachable_poses=reachable, message=msg, **common)

@@ -1,0 +1,58 @@
+"""The ``pattern`` method: the seed paper's geometric patterns (section 3), for planar chains.
+
+Maps :func:`optdesign.patterns.pattern_plan` onto the shared
+:class:`~optdesign.result.Result`: ``optimal`` when eq. (4) holds inside the
+limits (the information matrix is diagonal, so the plan reaches Hadamard's
+bound for both the D- and the A-criterion), ``rule2`` with the Rule-2 plan
+when joint limits make eq. (4) unsatisfiable, ``infeasible`` when the
+requested pose count is not reachable by the constructions.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from ..errors import NotIdentifiableError
+from ..evaluation import evaluate
+from ..result import INFEASIBLE, OPTIMAL, RULE2, Result
+from . import Method, Problem
+
+__all__ = ["PatternMethod"]
+
+
+class PatternMethod(Method):
+    """Closed-form plans from the paper's patterns, properties and rules (planar chains, 2-12 links)."""
+
+    name = "pattern"
+    modules = ()
+    criteria = ("D", "A")
+
+    def solve(self, problem: Problem) -> Result:
+        from ..patterns import pattern_plan
+        from ..patterns.symbolic import display_name
+
+        t0 = time.perf_counter()
+        pr = pattern_plan(problem.model, problem.poses)
+        elapsed = time.perf_counter() - t0
+        plan = pr.plan if pr.status == OPTIMAL else pr.rule2_plan
+        ev = None
+        if plan is not None:
+            try:
+                ev = evaluate(problem.model, plan)
+            except NotIdentifiableError:  # a Rule-2 seed on joints with zero range can be singular
+                ev = None
+        info = {
+            "decomposition": list(pr.decomposition),
+            "permutation": list(pr.permutation),
+            "free_angles_deg": {display_name(k): math.degrees(v) for k, v in pr.free_angles.items()},
+            "reachable_poses": list(pr.reachable_poses),
+            "reach_limit": pr.reach_limit,
+            "generators": list(pr.generators),
+            "failing_joints": list(pr.failing_joints),
+            "failing_conditions": list(pr.failing_conditions),
+        }
+        status = {OPTIMAL: OPTIMAL, RULE2: RULE2}.get(pr.status, INFEASIBLE)
+        return Result(plan=plan, status=status, message=pr.message, method=self.name,
+                      criterion=problem.criterion, evaluation=ev,
+                      bounds=None if ev is None else ev.bounds, solve_time_s=elapsed, info=info)
