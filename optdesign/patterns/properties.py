@@ -9,8 +9,17 @@ Property 1 (superposition)
     The union of plans that satisfy eq. (4) satisfies it: every condition is a
     sum over poses.
 Property 2 (permutation)
-    Columns ``q_2..q_n`` may be rearranged at will. (Column ``q_1`` never
-    enters eq. 4, which only sums ``q_j..q_i`` with ``j >= 2``.)
+    The paper says columns ``q_2..q_n`` may be rearranged at will. That is
+    true for patterns (5)-(8), whose every *subset* of columns (not only
+    every interval q_j..q_i) has a vanishing sum, but false in general:
+    pattern (9) with q_2 and q_3 swapped gives ``sum_k e^{i(q_3 + q_4)} =
+    4 e^{i(beta1 + delta)}``; only the orders (2, 3, 4) and (4, 3, 2) of its
+    columns keep eq. (4). (The paper's proof assumes that shifted plans stay
+    optimal.) For a composition (Property 3) the sum of an interval factors
+    into one sum per block over the columns of the block inside the
+    interval, so any interleaving of the blocks' columns keeps eq. (4) as
+    long as each block of (9) keeps its own column order. Column ``q_1``
+    never enters eq. (4), which only sums ``q_j..q_i`` with ``j >= 2``.
 Property 3 (composition)
     An optimal plan of an n1-link chain (m1 poses) and one of an n2-link chain
     (m2 poses) give an optimal plan of ``n1 + n2 - 1`` links with ``m1 * m2``
@@ -63,6 +72,9 @@ def superpose(*plans: Any) -> NDArray[Any]:
 
 def permute(plan: Any, order: Sequence[int]) -> NDArray[Any]:
     """Property 2: rearrange columns 2..n; ``out[:, j] = plan[:, order[j]]``.
+
+    Eq. (4) is kept for the orders the module docstring describes, not for
+    every order of every plan.
 
     Parameters
     ----------

@@ -12,7 +12,10 @@ The search, for an n-link planar chain with joint limits:
 2. *Permutation* (Property 2, Rule 1). Among the orders of the blocks along
    the chain, the first (in equation order) that needs the fewest joints
    moved; joints that cannot host a three-valued column are swapped with
-   the nearest joint that can.
+   the nearest joint that can. Property 2 as printed does not hold for
+   every plan (pattern (9) with q_2 and q_3 swapped violates eq. 4): the
+   columns of a block that is not order-free keep their order along the
+   chain, which keeps eq. (4) for any interleaving of the blocks.
 3. *Free angles* (Rules 3-4). Each column's base angle centres the column
    inside its joint's limits (mod 2 pi); tied angles (beta2 = beta1 of
    (8), (9)) take the choice that needs the least range; every alpha (q_1,
@@ -133,29 +136,61 @@ def _generators(ranges: NDArray[np.float64]) -> dict[int, tuple[int, ...]]:
 
 
 # -- the permutation (Property 2, Rule 1) --------------------------------------------------------------------
-def _assign(arcs: NDArray[np.float64], ranges: NDArray[np.float64]) -> tuple[NDArray[np.intp], int]:
-    """Joint for each column (0-based over q_2..q_n) and the number of joints moved.
+def _order_free(sym: SymbolicPlan) -> bool:
+    """True when every nonempty subset of the columns 2..n of ``sym`` meets eq. (4), not only intervals.
+
+    Then the columns may be spread over the chain in any order. Pattern (9)
+    is not order-free: its columns 2 and 4 alone give ``sum_k e^{i(q_2 + q_4)}
+    = 4 e^{i(beta1 + delta)}``, so Property 2 as printed fails for (9) (e.g.
+    with q_2 and q_3 swapped) and its columns must keep their order.
+    """
+    q = sym.evaluate({s: float(v) for s, v in zip(sym.symbols, np.random.default_rng(0).uniform(
+        -np.pi, np.pi, len(sym.symbols)))})
+    cols = range(1, sym.n_links)
+    for r in range(1, len(cols) + 1):
+        for subset in itertools.combinations(cols, r):
+            # a two-column plan [q_1, sum of the subset] has that one condition as its eq. (4)
+            if eq4_residual(np.column_stack([q[:, 0], q[:, list(subset)].sum(axis=1)])) > EQ4_TOL:
+                return False
+    return True
+
+
+_ORDER_FREE: dict[int, bool] = {eq: _order_free(p) for eq, p in PATTERNS.items()}
+
+
+def _assign(seq: tuple[int, ...], ranges: NDArray[np.float64]) -> tuple[NDArray[np.intp], int] | None:
+    """Joint for each column of the composition ``seq`` (0-based over q_2..q_n), and the joints moved.
 
     Starts from the identity; a column whose joint is too narrow swaps joints
     with the nearest column whose joint is wide enough and that can take the
-    narrow one. With the two arcs of the paper's patterns (pi, 4pi/3) such a
-    swap always exists when the multiset fits, and each swap moves the fewest
-    joints; otherwise (not reached by the library) joints are matched by rank.
+    narrow one (Rule 1). Then the columns of each block that is not
+    order-free (pattern 9) are put back in their own order along the chain:
+    the product of the blocks' poses makes the sum of any interval
+    ``q_j..q_i`` factor into one sum per block over the columns it holds, and
+    with each such block in order those columns are an interval of the block
+    (or, for an order-free block, any subset), whose sum vanishes. None if no
+    such assignment is found.
     """
+    arcs = np.concatenate([_BLOCKS[e].arcs for e in seq])
+    owner = np.concatenate([[b] * _BLOCKS[e].n_cols for b, e in enumerate(seq)])
     N = arcs.size
     joint = np.arange(N)
     for c in np.argsort(-arcs, kind="stable"):
         if ranges[joint[c]] >= arcs[c] - ARC_TOL:
             continue
         donors = [d for d in np.argsort(np.abs(np.arange(N) - c), kind="stable")
-                  if ranges[joint[d]] >= arcs[c] - ARC_TOL and ranges[joint[c]] >= arcs[d] - ARC_TOL
-                  and ranges[joint[d]] >= arcs[d] - ARC_TOL and d != c]
+                  if d != c and ranges[joint[d]] >= arcs[c] - ARC_TOL and ranges[joint[c]] >= arcs[d] - ARC_TOL
+                  and ranges[joint[d]] >= arcs[d] - ARC_TOL]
         if not donors:
-            joint = np.empty(N, dtype=np.intp)
-            joint[np.argsort(-arcs, kind="stable")] = np.argsort(-ranges, kind="stable")
-            break
+            return None
         d = donors[0]
         joint[c], joint[d] = joint[d], joint[c]
+    for b, eq in enumerate(seq):
+        if not _ORDER_FREE[eq]:
+            mine = np.flatnonzero(owner == b)
+            joint[mine] = np.sort(joint[mine])
+    if np.any(ranges[joint] < arcs - ARC_TOL):
+        return None
     return joint, int(np.sum(joint != np.arange(N)))
 
 
@@ -170,16 +205,19 @@ def _orders(blocks: tuple[int, ...]) -> list[tuple[int, ...]]:
 
 
 def _arrange(blocks: tuple[int, ...], ranges: NDArray[np.float64]) -> tuple[tuple[int, ...], tuple[int, ...]]:
-    """The block order along the chain and the permutation ``order`` (for :meth:`SymbolicPlan.permute`)."""
+    """The block order along the chain and the permutation ``order`` (for :meth:`SymbolicPlan.permute`).
+
+    The first block order (in equation order) whose assignment moves the fewest joints.
+    """
     best: tuple[int, tuple[int, ...], NDArray[np.intp]] | None = None
     for seq in _orders(blocks):
-        arcs = np.concatenate([_BLOCKS[e].arcs for e in seq])
-        joint, moved = _assign(arcs, ranges)
-        if best is None or moved < best[0]:
-            best = (moved, seq, joint)
-        if moved == 0:
-            break
-    assert best is not None
+        found = _assign(seq, ranges)
+        if found is not None and (best is None or found[1] < best[0]):
+            best = (found[1], seq, found[0])
+            if found[1] == 0:
+                break
+    if best is None:  # not reached: sorted by width, the blocks' arcs fit (checked by _generators)
+        raise AssertionError(f"no arrangement of blocks {blocks} fits the joint ranges")
     _, seq, joint = best
     order = np.zeros(ranges.size + 1, dtype=np.intp)
     order[1 + joint] = 1 + np.arange(ranges.size)
