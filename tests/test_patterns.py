@@ -275,13 +275,14 @@ def test_rule2_wherever_the_narrow_joint_sits(position):
 
 
 def test_rule1_moves_a_joint_that_cannot_take_a_three_valued_column():
-    # 6 links: (7) x (9) (12 poses) is the least; (7) needs 240 deg on both its columns and q2 has
-    # 200 deg, so q2 takes a two-valued column of (9)
-    model = robot([90, 200, 300, 300, 300, 300], [-45, -100, -150, -150, -150, -150])
+    # 6 links: (7) x (9) (12 poses) is the least; (7) needs 240 deg on both its columns, q2 and q6
+    # have 200 deg: in either block order one of them sits on a column of (7) and must move
+    model = robot([90, 200, 300, 300, 300, 200], [-45, -100, -150, -150, -150, -100])
     res = pattern_plan(model)
     assert res.status == "optimal" and res.plan.n_poses == 12
     q = res.plan.q
-    assert len(np.unique(np.round(np.mod(q[:, 1], 2 * PI), 9))) == 2  # q2 two-valued
+    for j in (1, 5):  # two-valued
+        assert len(np.unique(np.round(np.mod(q[:, j], 2 * PI), 9))) == 2
     assert res.permutation != tuple(range(6))
     assert abs(evaluate(model, res.plan).d_efficiency - 1) < 1e-9
 
