@@ -382,7 +382,7 @@ def _build_part(blocks: tuple[int, ...], model: PlanarModel, ranges: NDArray[np.
             squeezed.append(j)
             columns[j] = squeeze_into_limits(offsets, lo[j], hi[j])
             base = float(columns[j][0] - offsets[0])
-        values[base_name] = base
+        values[base_name] = round(base, 12)  # float noise would print as -2.5e-14 deg
     for a, b in sym.ties:
         values[a] = values[b]
     q = sym.evaluate(values)
@@ -431,7 +431,7 @@ def _reachable(counts: tuple[int, ...], limit: int) -> tuple[int, ...]:
 
 
 def compact_counts(counts: tuple[int, ...], limit: int) -> str:
-    """``(2, 3, 4, ..., 64)`` -> ``"2-64"``; a run that reaches ``limit`` ends in ``"..."``."""
+    """``(2, 3, 4, ..., 64)`` -> ``"2-64 and on"`` (a run that reaches ``limit`` goes on); ``"12, 16"``."""
     if not counts:
         return "none"
     runs: list[list[int]] = [[counts[0], counts[0]]]
@@ -502,6 +502,8 @@ def pattern_plan(robot: PlanarModel | str, poses: int | None = None, *,
     model = _as_planar(robot)
     if poses is not None:
         poses = check_int(poses, "poses", "pattern_plan", minimum=1)
+    if reach_limit is not None:
+        reach_limit = check_int(reach_limit, "reach_limit", "pattern_plan", minimum=1)
     ranges_all = model.upper - model.lower
     narrow = [j for j in range(1, model.n_joints) if ranges_all[j] < np.pi - ARC_TOL]
     # Narrow joints can only be squeezed onto a two-valued column: plan for them as if their range were pi.

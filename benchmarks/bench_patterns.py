@@ -1,0 +1,73 @@
+"""Speed of ``pattern_plan``: median wall time, as a ratio to ``evaluate`` of the same plan.
+
+Run from the repository root::
+
+    python benchmarks/bench_patterns.py
+
+Both are timed in this process, after one warm-up call (which fills the
+caches of decompositions and symbolic compositions), so the ratio says how
+the plan generator compares with one evaluation of its own plan
+(Jacobian, information matrix, Cholesky, covariance).
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+# One BLAS thread: on a loaded 2-core machine a threaded BLAS spins and makes the small
+# factorisations inside evaluate() take ~30 ms instead of ~0.3 ms, which says nothing about either.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from optdesign import PlanarModel, evaluate, load_example  # noqa: E402
+from optdesign.patterns import pattern_plan  # noqa: E402
+
+
+def median_time(fn, repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def random_robot(n: int, rng: np.random.Generator, min_deg: float = 240.0) -> PlanarModel:
+    lo = rng.uniform(-np.pi, 0.0, n)
+    return PlanarModel(rng.uniform(0.2, 1.5, n), lo, lo + np.radians(rng.uniform(min_deg, 360.0, n)), 1e-4,
+                       name=f"random-{n}")
+
+
+def main() -> None:
+    rng = np.random.default_rng(0)
+    cases = [("paper-6dof", load_example("paper-6dof"), None),
+             ("paper-6dof, poses=48", load_example("paper-6dof"), 48)]
+    for n in (3, 6, 9, 12):
+        cases.append((f"random n={n}, ranges >= 240", random_robot(n, rng), None))
+    cases.append(("random n=12, ranges >= 180", random_robot(12, rng, 180.0), None))
+    narrow = random_robot(12, rng)
+    lo, hi = narrow.lower.copy(), narrow.upper.copy()
+    hi[3] = lo[3] + np.radians(120)
+    cases.append(("random n=12, one joint 120 (rule2)", PlanarModel(narrow.link_lengths, lo, hi, 1e-4), None))
+
+    print(f"{'case':<36} {'poses':>5} {'status':>8} {'pattern_plan':>13} {'evaluate':>10} {'ratio':>6}")
+    for name, model, poses in cases:
+        res = pattern_plan(model, poses)
+        plan = res.plan if res.plan is not None else res.rule2_plan
+        t_pat = median_time(lambda: pattern_plan(model, poses), 50)
+        t_ev = median_time(lambda: evaluate(model, plan), 50)
+        print(f"{name:<36} {plan.n_poses:>5} {res.status:>8} {t_pat * 1e3:>10.2f} ms {t_ev * 1e3:>7.2f} ms "
+              f"{t_pat / t_ev:>6.2f}")
+
+
+if __name__ == "__main__":
+    main()
