@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 from .library import PATTERNS
 from .rules import covering_arc
-from .search import column_bases
+from .search import column_bases, compact_counts
 from .symbolic import display_name
 
 if TYPE_CHECKING:
@@ -44,7 +44,10 @@ def chain_text(blocks: tuple[int, ...]) -> str:
 
 
 def permutation_text(order: tuple[int, ...], names: tuple[str, ...]) -> str:
-    """Cycles of the permutation, e.g. ``"q2 <-> q4"``; ``"none"`` for the identity."""
+    """The permutation by cycles: ``"q2 <-> q4"``, or ``"q2, q4, q5 take columns 4, 5, 2"``.
+
+    ``order[j]`` is the column of the composition (0-based) that joint j takes.
+    """
     seen, cycles = set(), []
     for start in range(len(order)):
         if start in seen or order[start] == start:
@@ -56,9 +59,10 @@ def permutation_text(order: tuple[int, ...], names: tuple[str, ...]) -> str:
             j = order[j]
         if len(cyc) == 2:
             cycles.append(f"{names[cyc[0]]} <-> {names[cyc[1]]}")
-        else:  # joint cyc[0] takes the column of cyc[1], which takes that of cyc[2], ...
-            cycles.append("(" + " <- ".join(names[c] for c in cyc) + f" <- {names[cyc[0]]})")
-    return ", ".join(cycles) if cycles else "none"
+        else:
+            cycles.append(", ".join(names[c] for c in cyc) + " take columns "
+                          + ", ".join(str(order[c] + 1) for c in cyc))
+    return "; ".join(cycles) if cycles else "none"
 
 
 def _table(part: "PatternPart", names: tuple[str, ...]) -> list[str]:
@@ -120,7 +124,8 @@ def explain(res: "PatternResult") -> str:
     for i, (part, times) in enumerate(distinct.values(), start=1):
         lines.append("")
         if len(res.parts) > 1:
-            lines.append(f"Part {i} (Property 1: superposed {times} time(s)), {part.n_poses} poses:")
+            used = "once" if times == 1 else f"{times} times"
+            lines.append(f"Part {i} of the superposition (Property 1), {part.n_poses} poses, used {used}:")
         lines.append(f"Decomposition (Property 3): {chain_text(part.blocks)}.")
         lines.append(f"Permutation (Property 2): {permutation_text(part.order, names)}.")
         lines.append("Plan (as the paper's eq. 10):")
@@ -132,15 +137,9 @@ def explain(res: "PatternResult") -> str:
     if res.status == "optimal":
         lines.append("")
         lines.append(f"Reachable pose counts (Property 1) up to {res.reach_limit}: "
-                     f"{_compact(res)}.")
+                     f"{compact_counts(res.reachable_poses, res.reach_limit)}.")
     elif res.failing_conditions:
         lines.append("")
         lines.append("Conditions of eq. (4) the Rule-2 plan violates: " + "; ".join(res.failing_conditions) + ".")
     return "\n".join(lines)
-
-
-def _compact(res: "PatternResult") -> str:
-    from .search import compact_counts
-
-    return compact_counts(res.reachable_poses, res.reach_limit)
 

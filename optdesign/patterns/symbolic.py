@@ -198,9 +198,9 @@ class SymbolicPlan:
         if clash:
             raise InvalidInputError(f"compose: free angles {sorted(clash)} appear in both plans; "
                                     "rename one plan first.")
-        symbols = list(self.symbols) + [s for s in second.symbols if s not in self.symbols]
-        b = second.rename({s: f"{s}#dropped" for s in dropped & set(self.symbols)})
-        symbols += [s for s in b.symbols if s not in symbols]
+        # The virtual joint's alphas go with its column; renamed, they cannot clash on the way.
+        b = second.rename({s: f"{s}#virtual" for s in dropped})
+        symbols = list(self.symbols) + list(b.symbols)
         forms = properties.compose(self._widen(symbols), b._widen(symbols))
         return self._pruned(forms, symbols, self.ties + b.ties, f"{self.name} x {second.name}")
 
