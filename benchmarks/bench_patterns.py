@@ -49,21 +49,24 @@ def random_robot(n: int, rng: np.random.Generator, min_deg: float = 240.0) -> Pl
 
 def main() -> None:
     rng = np.random.default_rng(0)
-    cases = [("paper-6dof", load_example("paper-6dof"), None),
-             ("paper-6dof, poses=48", load_example("paper-6dof"), 48)]
+    cases: list[tuple] = [("paper-6dof", load_example("paper-6dof"), None),
+                          ("paper-6dof, poses=48", load_example("paper-6dof"), 48),
+                          ("paper-6dof, family=extended", load_example("paper-6dof"), None, "extended")]
     for n in (3, 6, 9, 12):
         cases.append((f"random n={n}, ranges >= 240", random_robot(n, rng), None))
     cases.append(("random n=12, ranges >= 180", random_robot(12, rng, 180.0), None))
+    cases.append(("  same, family=extended", cases[-1][1], None, "extended"))
     narrow = random_robot(12, rng)
     lo, hi = narrow.lower.copy(), narrow.upper.copy()
     hi[3] = lo[3] + np.radians(120)
     cases.append(("random n=12, one joint 120 (rule2)", PlanarModel(narrow.link_lengths, lo, hi, 1e-4), None))
 
     print(f"{'case':<36} {'poses':>5} {'status':>8} {'pattern_plan':>13} {'evaluate':>10} {'ratio':>6}")
-    for name, model, poses in cases:
-        res = pattern_plan(model, poses)
+    for name, model, poses, *fam in cases:
+        family = fam[0] if fam else "paper"
+        res = pattern_plan(model, poses, family=family)
         plan = res.plan if res.plan is not None else res.rule2_plan
-        t_pat = median_time(lambda: pattern_plan(model, poses), 50)
+        t_pat = median_time(lambda: pattern_plan(model, poses, family=family), 50)
         t_ev = median_time(lambda: evaluate(model, plan), 50)
         print(f"{name:<36} {plan.n_poses:>5} {res.status:>8} {t_pat * 1e3:>10.2f} ms {t_ev * 1e3:>7.2f} ms "
               f"{t_pat / t_ev:>6.2f}")

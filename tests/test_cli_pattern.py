@@ -39,6 +39,13 @@ def test_pattern_explain_json(capsys):
     assert d["reachable_poses"][:3] == [12, 16, 24]
 
 
+def test_pattern_extended_family(capsys):
+    assert main(["pattern", "--example", "paper-6dof", "--family", "extended", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["status"] == "optimal" and len(d["plan"]["q"]) == 8
+    load_example("paper-6dof").check_plan(d["plan"]["q"])
+
+
 def test_pattern_text_and_rule2(capsys, tmp_path):
     robot = tmp_path / "narrow.toml"
     robot.write_text('[robot]\nname = "narrow"\nkind = "planar"\nlink_lengths_m = [1.0, 0.5]\n'

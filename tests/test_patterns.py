@@ -19,10 +19,11 @@ from optdesign.criteria import eq4_residual, information_matrix
 from optdesign.errors import InvalidInputError, PlanError
 from optdesign.patterns import (PATTERNS, SymbolicPlan, compose, pattern, pattern_plan, permute, superpose,
                                 transposition)
+from optdesign.patterns.library import BLOCKS, gray_pattern
 from optdesign.patterns.rules import covering_arc, fit_base, wrap_into_limits
 
 PI = np.pi
-FREE = np.full(12, 50.0)  # limits so wide that every angle is inside
+FREE = np.full(16, 50.0)  # limits so wide that every angle is inside
 
 
 def free_model(n: int, lengths: np.ndarray | None = None) -> PlanarModel:
@@ -74,6 +75,38 @@ def test_pattern9_shift_is_pi_not_half_pi():
     # the q3 condition alone: |2 e^{i gamma} (1 + i)| = 2 sqrt 2
     assert abs(abs(np.exp(1j * q[:, 2]).sum()) - 2 * math.sqrt(2)) < 1e-12
     assert eq4_residual(q) > 0.5
+
+
+@pytest.mark.parametrize("key", [k for k in BLOCKS if k.startswith("G")])
+def test_gray_code_patterns_satisfy_eq4(key):
+    p = BLOCKS[key]
+    rng = np.random.default_rng(len(key))
+    model = free_model(p.n_links, np.linspace(1.0, 0.2, p.n_links))
+    for _ in range(3):
+        assert off_diagonal(model, p.evaluate(random_values(p, rng))) < 1e-12
+
+
+def test_gray_code_pattern_with_2_bits_is_pattern_9_with_beta2_equal_beta1():
+    rng = np.random.default_rng(8)
+    b, g, d = rng.uniform(-3, 3, 3)
+    alphas = {f"alpha{k}": 0.0 for k in range(1, 5)}
+    q9 = PATTERNS[9].evaluate({**alphas, "beta1": b, "beta2": b, "gamma": g, "delta": d})
+    qg = gray_pattern(2, 3).evaluate({**alphas, "beta1": b, "beta2": g, "beta3": d})
+    np.testing.assert_allclose(np.exp(1j * qg), np.exp(1j * q9), atol=1e-12)
+    np.testing.assert_allclose(gray_pattern(1, 1).evaluate({"alpha1": 0, "alpha2": 0, "beta1": b}),
+                               PATTERNS[5].evaluate({"alpha1": 0, "alpha2": 0, "beta": b}))
+
+
+def test_extended_family_gives_8_poses_for_paper_6dof():
+    model = load_example("paper-6dof")
+    res = pattern_plan(model, family="extended")
+    assert res.status == "optimal" and res.plan.n_poses == 8
+    ev = evaluate(model, res.plan)
+    assert abs(ev.d_efficiency - 1) < 1e-9 and ev.eq4_residual <= 1e-9
+    # M diagonal with 8 poses: std = sigma / sqrt(8) and sigma / (l_i sqrt(8))
+    sigma, lengths = 1e-4, model.link_lengths
+    np.testing.assert_allclose(ev.std, np.r_[np.full(6, sigma), sigma / lengths] / math.sqrt(8), rtol=1e-9)
+    assert 12 in res.reachable_poses  # the paper's (7) x (9) is still among the constructions
 
 
 def test_pattern_rejects_unknown_equation():
@@ -337,6 +370,8 @@ def test_bad_inputs():
         pattern_plan(robot([360] * 13))
     with pytest.raises(InvalidInputError, match="'poses'"):
         pattern_plan(robot([360, 360]), poses=0)
+    with pytest.raises(InvalidInputError, match="'family'"):
+        pattern_plan(robot([360, 360]), family="other")
 
 
 def test_pattern_method_statuses():

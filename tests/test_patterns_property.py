@@ -28,8 +28,8 @@ def planar_robots(draw, min_range_deg: float = 240.0, max_range_deg: float = 360
     return PlanarModel(lengths, lower, lower + ranges, 1e-4, name=f"random-{n}")
 
 
-def check_optimal(model: PlanarModel, poses: int | None = None) -> None:
-    res = pattern_plan(model, poses)
+def check_optimal(model: PlanarModel, poses: int | None = None, family: str = "paper") -> None:
+    res = pattern_plan(model, poses, family=family)
     assert res.status == "optimal", res.message
     ev = evaluate(model, res.plan)  # raises PlanError if a pose is outside the limits
     assert ev.eq4_residual <= 1e-9
@@ -40,9 +40,9 @@ def check_optimal(model: PlanarModel, poses: int | None = None) -> None:
 
 
 @settings(max_examples=60, deadline=None)
-@given(planar_robots())
-def test_wide_limits_always_give_an_optimal_plan(model):
-    check_optimal(model)
+@given(planar_robots(), st.sampled_from(["paper", "extended"]))
+def test_wide_limits_always_give_an_optimal_plan(model, family):
+    check_optimal(model, family=family)
 
 
 @settings(max_examples=30, deadline=None)

@@ -15,6 +15,9 @@ optdesign pattern ROBOT.toml --poses 24 --json"""
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_robot_arguments(p)
     p.add_argument("--poses", metavar="M", help="number of poses (default: the smallest the patterns reach)")
+    p.add_argument("--family", default="paper", choices=["paper", "extended"],
+                   help="paper: patterns (5)-(9) only (default); extended: also the Gray-code patterns "
+                   "(8 poses for up to 8 links, 16 for up to 16, every joint needing only 180 deg)")
     p.add_argument("--explain", action="store_true",
                    help="print the symbolic plan (as the paper's eq. 10) and the free angles (eq. 11)")
     p.add_argument("--out", metavar="PLAN", help="write the plan (or the Rule-2 plan) to this file (.csv, .json)")
@@ -28,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     from .solve import parse_poses, write_plan
 
     model = robot_from_args(args)
-    res = pattern_plan(model, parse_poses(args.poses))
+    res = pattern_plan(model, parse_poses(args.poses), family=args.family)
     plan = res.plan if res.plan is not None else res.rule2_plan
     if args.out and plan is not None:
         write_plan(plan, args.out, args.degrees)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-from .library import PATTERNS
+from .library import BLOCKS, label
 from .rules import covering_arc
 from .search import column_bases, compact_counts
 from .symbolic import display_name
@@ -26,19 +26,20 @@ def _deg(x: float) -> str:
     return f"{round(math.degrees(x), 6) + 0.0:.6g}"
 
 
-def chain_text(blocks: tuple[int, ...]) -> str:
-    """``(7, 9)`` -> which links each pattern covers, and the pose count."""
+def chain_text(blocks: tuple[str, ...]) -> str:
+    """``("7", "9")`` -> which links each pattern covers, and the pose count."""
     pieces, first = [], 1
-    for b, eq in enumerate(blocks):
-        n_cols = PATTERNS[eq].n_links - 1
+    for b, key in enumerate(blocks):
+        n_cols = BLOCKS[key].n_links - 1
         last = first + n_cols
+        kind = "Gray-code pattern" if key.startswith("G") else "pattern"  # G: beyond the paper
         if b == 0:
-            pieces.append(f"pattern ({eq}) on links 1-{last}")
+            pieces.append(f"{kind} {label(key)} on links 1-{last}")
         else:
             links = f"link {first + 1}" if n_cols == 1 else f"links {first + 1}-{last}"
-            pieces.append(f"pattern ({eq}) on a virtual link + {links}")
+            pieces.append(f"{kind} {label(key)} on a virtual link + {links}")
         first = last
-    counts = [PATTERNS[eq].n_poses for eq in blocks]
+    counts = [BLOCKS[key].n_poses for key in blocks]
     total = " x ".join(map(str, counts)) + f" = {math.prod(counts)}" if len(counts) > 1 else str(counts[0])
     return ", then ".join(pieces) + f": {total} poses"
 

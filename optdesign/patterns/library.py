@@ -19,7 +19,7 @@ from typing import Mapping
 
 from .symbolic import SymbolicPlan
 
-__all__ = ["PATTERNS", "pattern"]
+__all__ = ["PATTERNS", "pattern", "gray_pattern", "BLOCKS", "FAMILIES", "label"]
 
 _ROWS = {
     5: [["alpha1", "beta"],
@@ -53,3 +53,48 @@ def pattern(eq: int) -> SymbolicPlan:
     if eq not in PATTERNS:
         raise InvalidInputError(f"The 'eq' parameter of pattern must be one of 5, 6, 7, 8, 9. Got {eq!r} instead.")
     return PATTERNS[eq]
+
+
+def gray_pattern(bits: int, n_cols: int) -> SymbolicPlan:
+    """A two-valued pattern beyond the paper: ``2**bits`` poses for up to ``2**bits - 1`` columns.
+
+    Pose ``u`` (a vector of ``bits`` bits) puts column c (c = 1..n_cols, i.e.
+    joint c + 1) at ``beta_c + pi * u[t(c)]``, with ``t(c)`` the number of
+    trailing zeros of c. The sum of columns j..i is then ``pi <g, u>`` (mod
+    2 pi) with ``g = G(i) xor G(j - 1)``, G the binary reflected Gray code,
+    which is a bijection: ``g != 0``, so half the poses add 0 and half add
+    pi and every condition of eq. (4) vanishes. Every column needs a range
+    of only pi. ``bits = 1`` is pattern (5); ``bits = 2`` with 3 columns is
+    pattern (9) with ``beta2 = beta1``, with 2 columns pattern (8).
+    """
+    from ..errors import InvalidInputError
+
+    if bits < 1 or not 1 <= n_cols <= 2 ** bits - 1:
+        raise InvalidInputError(f"gray_pattern needs bits >= 1 and 1 <= n_cols <= 2**bits - 1; "
+                                f"got bits={bits}, n_cols={n_cols}.")
+    rows = []
+    for k in range(2 ** bits):
+        row = [f"alpha{k + 1}"]
+        for c in range(1, n_cols + 1):
+            bit = (c & -c).bit_length() - 1
+            row.append(f"beta{c}" + (" + pi" if (k >> bit) & 1 else ""))
+        rows.append(row)
+    return SymbolicPlan.parse(rows, f"(G{2 ** bits}:{n_cols})")
+
+
+def label(key: str) -> str:
+    """How a block is written: ``"7"`` -> ``"(7)"``, ``"G8:5"`` -> ``"(G8:5)"``."""
+    return f"({key})"
+
+
+#: Block key -> pattern: the paper's ``"5"``..``"9"`` and the Gray-code patterns ``"G8:4"``..
+#: ``"G16:11"`` (8 or 16 poses; fewer columns are better served by the paper's own blocks).
+BLOCKS: Mapping[str, SymbolicPlan] = MappingProxyType(
+    {str(eq): p for eq, p in PATTERNS.items()}
+    | {f"G{2 ** b}:{n}": gray_pattern(b, n) for b in (3, 4) for n in range(2 ** (b - 1), 2 ** b)})
+
+#: Which blocks each family of constructions uses.
+FAMILIES: Mapping[str, tuple[str, ...]] = MappingProxyType({
+    "paper": tuple(str(eq) for eq in PATTERNS),
+    "extended": tuple(BLOCKS),
+})

@@ -29,6 +29,9 @@ The search, for an n-link planar chain with joint limits:
    construction with each such joint on a two-valued column set at its two
    limits, the seed for numerical designers.
 
+With ``family="extended"`` the blocks also include Gray-code patterns (8 or
+16 poses, up to 7 or 15 two-valued columns), which are not in the paper.
+
 Everything that depends only on n (the decompositions, their symbolic
 compositions) is cached, so a call costs about a millisecond even for n = 12.
 """
@@ -45,12 +48,12 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import check_int, readonly
+from .._validation import check_choice, check_int, readonly
 from ..criteria import eq4_residual
 from ..errors import InvalidInputError
 from ..models import KinematicModel, PlanarModel
 from ..plan import Plan
-from .library import PATTERNS
+from .library import BLOCKS, FAMILIES, label
 from .rules import ARC_TOL, covering_arc, fit_base, squeeze_into_limits, wrap_into_limits
 from .symbolic import SymbolicPlan, display_name
 
@@ -84,24 +87,24 @@ def column_bases(sym: SymbolicPlan) -> tuple[tuple[str, NDArray[np.float64]], ..
 
 @dataclass(frozen=True)
 class _Block:
-    eq: int
+    key: str
     n_cols: int
     n_poses: int
     arcs: tuple[float, ...]
 
 
-_BLOCKS: dict[int, _Block] = {
-    eq: _Block(eq, p.n_links - 1, p.n_poses, tuple(covering_arc(o)[0] for _, o in column_bases(p)))
-    for eq, p in PATTERNS.items()}
+_BLOCKS: dict[str, _Block] = {
+    key: _Block(key, p.n_links - 1, p.n_poses, tuple(covering_arc(o)[0] for _, o in column_bases(p)))
+    for key, p in BLOCKS.items()}
 
 
 @lru_cache(maxsize=None)
-def _multisets(n_cols: int) -> tuple[tuple[int, ...], ...]:
-    """Every multiset of blocks (sorted tuple of equation numbers) with ``n_cols`` columns in all."""
-    eqs = sorted(_BLOCKS)
-    out: list[tuple[int, ...]] = []
+def _multisets(n_cols: int, family: str) -> tuple[tuple[str, ...], ...]:
+    """Every multiset of the family's blocks (sorted tuple of keys) with ``n_cols`` columns in all."""
+    eqs = sorted(FAMILIES[family])
+    out: list[tuple[str, ...]] = []
 
-    def grow(prefix: tuple[int, ...], left: int, start: int) -> None:
+    def grow(prefix: tuple[str, ...], left: int, start: int) -> None:
         if left == 0:
             out.append(prefix)
             return
@@ -114,10 +117,10 @@ def _multisets(n_cols: int) -> tuple[tuple[int, ...], ...]:
 
 
 @lru_cache(maxsize=None)
-def _table_of(n_cols: int) -> tuple[tuple[tuple[int, ...], ...], NDArray[np.int64], NDArray[np.float64],
-                                    NDArray[np.float64]]:
+def _table_of(n_cols: int, family: str) -> tuple[tuple[tuple[str, ...], ...], NDArray[np.int64],
+                                                 NDArray[np.float64], NDArray[np.float64]]:
     """For every multiset: pose count, needed arcs sorted widest first, and its preference key."""
-    sets = _multisets(n_cols)
+    sets = _multisets(n_cols, family)
     counts = np.array([math.prod(_BLOCKS[e].n_poses for e in ms) for ms in sets], dtype=np.int64)
     arcs = np.array([np.sort(np.concatenate([_BLOCKS[e].arcs for e in ms]))[::-1] for ms in sets])
     # Fewest blocks (the paper's own patterns), then the least total range needed.
@@ -125,11 +128,11 @@ def _table_of(n_cols: int) -> tuple[tuple[tuple[int, ...], ...], NDArray[np.int6
     return sets, counts, arcs, pref
 
 
-def _generators(ranges: NDArray[np.float64]) -> dict[int, tuple[int, ...]]:
+def _generators(ranges: NDArray[np.float64], family: str) -> dict[int, tuple[str, ...]]:
     """Pose count -> the preferred multiset of blocks that fits joints with these ranges (q_2..q_n)."""
-    sets, counts, arcs, pref = _table_of(ranges.size)
+    sets, counts, arcs, pref = _table_of(ranges.size, family)
     fits = np.all(np.sort(ranges)[::-1][None, :] >= arcs - ARC_TOL, axis=1)
-    best: dict[int, tuple[int, ...]] = {}
+    best: dict[int, tuple[str, ...]] = {}
     for i in np.flatnonzero(fits)[np.lexsort((pref[fits], counts[fits]))]:
         best.setdefault(int(counts[i]), sets[i])
     return best
@@ -155,10 +158,10 @@ def _order_free(sym: SymbolicPlan) -> bool:
     return True
 
 
-_ORDER_FREE: dict[int, bool] = {eq: _order_free(p) for eq, p in PATTERNS.items()}
+_ORDER_FREE: dict[str, bool] = {key: _order_free(p) for key, p in BLOCKS.items()}
 
 
-def _assign(seq: tuple[int, ...], ranges: NDArray[np.float64]) -> tuple[NDArray[np.intp], int] | None:
+def _assign(seq: tuple[str, ...], ranges: NDArray[np.float64]) -> tuple[NDArray[np.intp], int] | None:
     """Joint for each column of the composition ``seq`` (0-based over q_2..q_n), and the joints moved.
 
     Starts from the identity; a column whose joint is too narrow swaps joints
@@ -194,9 +197,9 @@ def _assign(seq: tuple[int, ...], ranges: NDArray[np.float64]) -> tuple[NDArray[
     return joint, int(np.sum(joint != np.arange(N)))
 
 
-def _orders(blocks: tuple[int, ...]) -> list[tuple[int, ...]]:
+def _orders(blocks: tuple[str, ...]) -> list[tuple[str, ...]]:
     """Distinct orders of a multiset of blocks, in lexicographic order (at most _MAX_ORDERS)."""
-    seen: dict[tuple[int, ...], None] = {}
+    seen: dict[tuple[str, ...], None] = {}
     for perm in itertools.permutations(blocks):
         seen.setdefault(perm, None)
         if len(seen) >= _MAX_ORDERS:
@@ -204,12 +207,12 @@ def _orders(blocks: tuple[int, ...]) -> list[tuple[int, ...]]:
     return sorted(seen)
 
 
-def _arrange(blocks: tuple[int, ...], ranges: NDArray[np.float64]) -> tuple[tuple[int, ...], tuple[int, ...]]:
+def _arrange(blocks: tuple[str, ...], ranges: NDArray[np.float64]) -> tuple[tuple[str, ...], tuple[int, ...]]:
     """The block order along the chain and the permutation ``order`` (for :meth:`SymbolicPlan.permute`).
 
     The first block order (in equation order) whose assignment moves the fewest joints.
     """
-    best: tuple[int, tuple[int, ...], NDArray[np.intp]] | None = None
+    best: tuple[int, tuple[str, ...], NDArray[np.intp]] | None = None
     for seq in _orders(blocks):
         found = _assign(seq, ranges)
         if found is not None and (best is None or found[1] < best[0]):
@@ -225,14 +228,14 @@ def _arrange(blocks: tuple[int, ...], ranges: NDArray[np.float64]) -> tuple[tupl
 
 
 @lru_cache(maxsize=256)
-def _composed(seq: tuple[int, ...]) -> tuple[SymbolicPlan, tuple[tuple[str, NDArray[np.float64]], ...]]:
+def _composed(seq: tuple[str, ...]) -> tuple[SymbolicPlan, tuple[tuple[str, NDArray[np.float64]], ...]]:
     """The composition of the blocks ``seq`` (free angles tagged A, B, ... by block) and its column bases."""
     if len(seq) == 1:
-        sym = PATTERNS[seq[0]]
+        sym = BLOCKS[seq[0]]
     else:
-        sym = PATTERNS[seq[0]].rename(_LETTERS[0])
-        for b, eq in enumerate(seq[1:], start=1):
-            sym = sym.compose(PATTERNS[eq].rename(_LETTERS[b]))
+        sym = BLOCKS[seq[0]].rename(_LETTERS[0])
+        for b, key in enumerate(seq[1:], start=1):
+            sym = sym.compose(BLOCKS[key].rename(_LETTERS[b]))
     return sym, column_bases(sym)
 
 
@@ -243,9 +246,10 @@ class PatternPart:
 
     Attributes
     ----------
-    blocks : tuple of int
-        The paper's equation numbers, in chain order (``(7, 9)``: pattern (7)
-        on links 1-3, pattern (9) on a virtual link + links 4-6).
+    blocks : tuple of str
+        Block keys (see :data:`~optdesign.patterns.library.BLOCKS`) in chain
+        order: ``("7", "9")`` is pattern (7) on links 1-3, pattern (9) on a
+        virtual link + links 4-6.
     order : tuple of int
         The permutation (Property 2): joint j (0-based) takes column
         ``order[j]`` of the composition.
@@ -260,7 +264,7 @@ class PatternPart:
         Joints (0-based) set at their limits by Rule 2.
     """
 
-    blocks: tuple[int, ...]
+    blocks: tuple[str, ...]
     order: tuple[int, ...]
     symbolic: SymbolicPlan
     free_angles: Mapping[str, float]
@@ -275,7 +279,7 @@ class PatternPart:
     @property
     def decomposition(self) -> str:
         """``"(7) x (9)"``."""
-        return " x ".join(f"({e})" for e in self.blocks)
+        return " x ".join(label(k) for k in self.blocks)
 
 
 @dataclass(frozen=True, eq=False)
@@ -367,7 +371,7 @@ class PatternResult:
 
 
 # -- building one part ---------------------------------------------------------------------------------------------
-def _build_part(blocks: tuple[int, ...], model: PlanarModel, ranges: NDArray[np.float64]) -> PatternPart:
+def _build_part(blocks: tuple[str, ...], model: PlanarModel, ranges: NDArray[np.float64]) -> PatternPart:
     seq, order = _arrange(blocks, ranges)
     sym, bases = _composed(seq)
     sym = sym.permute(order)
@@ -471,7 +475,7 @@ def _as_planar(robot: Any) -> PlanarModel:
     return model
 
 
-def pattern_plan(robot: PlanarModel | str, poses: int | None = None, *,
+def pattern_plan(robot: PlanarModel | str, poses: int | None = None, *, family: str = "paper",
                  reach_limit: int | None = None) -> PatternResult:
     """A plan satisfying the seed paper's eq. (4) inside the joint limits, built from its patterns.
 
@@ -481,6 +485,11 @@ def pattern_plan(robot: PlanarModel | str, poses: int | None = None, *,
         A planar chain of 2 to 12 links (or a robot file / shipped example name).
     poses : int, optional
         Number of poses. None: the smallest count the constructions reach.
+    family : {"paper", "extended"}
+        ``"paper"``: the seed paper's patterns (5)-(9). ``"extended"`` adds
+        the Gray-code patterns of :func:`~optdesign.patterns.library.gray_pattern`
+        (8 poses for up to 7 columns, 16 for up to 15, every column needing
+        only pi): e.g. 8 poses instead of 12 for the paper's 6-link robot.
     reach_limit : int, optional
         ``reachable_poses`` lists counts up to this (default
         ``max(64, 2 * smallest, poses)``).
@@ -504,11 +513,12 @@ def pattern_plan(robot: PlanarModel | str, poses: int | None = None, *,
         poses = check_int(poses, "poses", "pattern_plan", minimum=1)
     if reach_limit is not None:
         reach_limit = check_int(reach_limit, "reach_limit", "pattern_plan", minimum=1)
+    family = check_choice(family, "family", "pattern_plan", tuple(FAMILIES))
     ranges_all = model.upper - model.lower
     narrow = [j for j in range(1, model.n_joints) if ranges_all[j] < np.pi - ARC_TOL]
     # Narrow joints can only be squeezed onto a two-valued column: plan for them as if their range were pi.
     ranges = np.maximum(ranges_all[1:], np.where(np.isin(np.arange(1, model.n_joints), narrow), np.pi, 0.0))
-    gens = _generators(ranges)
+    gens = _generators(ranges, family)
     counts = sorted(gens)
     smallest = counts[0]  # binary blocks fit any range >= pi, so there is always one
     limit = reach_limit if reach_limit is not None else max(64, 2 * smallest, poses or 0)

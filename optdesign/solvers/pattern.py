@@ -6,6 +6,9 @@ limits (the information matrix is diagonal, so the plan reaches Hadamard's
 bound for both the D- and the A-criterion), ``rule2`` with the Rule-2 plan
 when joint limits make eq. (4) unsatisfiable, ``infeasible`` when the
 requested pose count is not reachable by the constructions.
+
+Option ``family="extended"`` (``optdesign.design(..., family="extended")``)
+adds the Gray-code patterns, which need fewer poses for long chains.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ class PatternMethod(Method):
         from ..patterns.symbolic import display_name
 
         t0 = time.perf_counter()
-        pr = pattern_plan(problem.model, problem.poses)
+        pr = pattern_plan(problem.model, problem.poses, family=problem.options.get("family", "paper"))
         elapsed = time.perf_counter() - t0
         plan = pr.plan if pr.status == OPTIMAL else pr.rule2_plan
         ev = None
