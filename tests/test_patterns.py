@@ -305,6 +305,15 @@ def test_rule2_wherever_the_narrow_joint_sits(position):
     # the other joints still satisfy their own single-column conditions of eq. 4
     for j in others:
         assert abs(np.exp(1j * seed[:, j]).sum()) < 1e-9
+    # the reported failing conditions are exactly the intervals whose sum does not vanish
+    failing = set()
+    for j in range(1, 4):
+        for i in range(j, 4):
+            s = np.exp(1j * seed[:, j:i + 1].sum(axis=1)).sum()
+            if max(abs(s.real), abs(s.imag)) > 1e-9:
+                failing.add("+".join(model.joint_names[j:i + 1]))
+    assert {c.split(":")[0] for c in res.failing_conditions} == failing
+    assert "+".join(model.joint_names[position:position + 1]) in failing
 
 
 def test_rule1_moves_a_joint_that_cannot_take_a_three_valued_column():

@@ -448,12 +448,18 @@ def compact_counts(counts: tuple[int, ...], limit: int) -> str:
     return text + (" and on" if runs[-1][1] == limit and runs[-1][0] < limit else "")
 
 
-def _condition_residuals(q: NDArray[np.float64], names: tuple[str, ...]) -> list[str]:
-    """The eq. (4) conditions ``q_j + .. + q_i`` that ``q`` violates, as text."""
+def _condition_residuals(q: NDArray[np.float64], names: tuple[str, ...], squeezed: set[int]) -> list[str]:
+    """The eq. (4) conditions ``q_j + .. + q_i`` that ``q`` violates, as text.
+
+    Only intervals holding a squeezed joint can fail: the others are sums of
+    pattern columns left as the pattern made them.
+    """
     out = []
     n = q.shape[1]
     for j in range(1, n):
         for i in range(j, n):
+            if not squeezed.intersection(range(j, i + 1)):
+                continue
             # A two-column plan [q_1, q_j + .. + q_i] has exactly condition (j, i) as its eq. (4).
             r = eq4_residual(np.column_stack([q[:, 0], q[:, j:i + 1].sum(axis=1)]))
             if r > EQ4_TOL:
@@ -550,7 +556,7 @@ def pattern_plan(robot: PlanarModel | str, poses: int | None = None, *, family: 
                   free_angles=first.free_angles, generators=tuple(counts), reach_limit=limit, parts=parts,
                   model=model)
     if narrow:
-        fails = tuple(_condition_residuals(q, names))
+        fails = tuple(_condition_residuals(q, names, set(narrow)))
         joints = tuple(names[j] for j in narrow)
         why = "; ".join(f"{names[j]} has range {math.degrees(ranges_all[j]):.6g} deg < 180 deg" for j in narrow)
         msg = (f"Rule 2: {why}, so no plan satisfies eq. (4) (the values of such a joint lie in an open "
