@@ -348,6 +348,10 @@ class PatternResult:
 
         return explain(self)
 
+    def free_angles_deg(self) -> dict[str, float]:
+        """The free angles of the first part by display name (``"β1_B"``), degrees to 1e-9."""
+        return {display_name(k): round(math.degrees(v), 9) + 0.0 for k, v in self.free_angles.items()}
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (angles in degrees under ``*_deg`` keys, plans in radians)."""
         first = self.parts[0] if self.parts else None
@@ -356,7 +360,7 @@ class PatternResult:
             "message": self.message,
             "decomposition": list(self.decomposition),
             "permutation": list(self.permutation),
-            "free_angles_deg": {display_name(k): math.degrees(v) for k, v in self.free_angles.items()},
+            "free_angles_deg": self.free_angles_deg(),
             "failing_joints": list(self.failing_joints),
             "failing_conditions": list(self.failing_conditions),
             "reachable_poses": list(self.reachable_poses),

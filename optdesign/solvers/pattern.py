@@ -13,7 +13,6 @@ adds the Gray-code patterns, which need fewer poses for long chains.
 
 from __future__ import annotations
 
-import math
 import time
 
 from ..errors import NotIdentifiableError
@@ -33,7 +32,6 @@ class PatternMethod(Method):
 
     def solve(self, problem: Problem) -> Result:
         from ..patterns import pattern_plan
-        from ..patterns.symbolic import display_name
 
         t0 = time.perf_counter()
         pr = pattern_plan(problem.model, problem.poses, family=problem.options.get("family", "paper"))
@@ -45,16 +43,9 @@ class PatternMethod(Method):
                 ev = evaluate(problem.model, plan)
             except NotIdentifiableError:  # a Rule-2 seed on joints with zero range can be singular
                 ev = None
-        info = {
-            "decomposition": list(pr.decomposition),
-            "permutation": list(pr.permutation),
-            "free_angles_deg": {display_name(k): math.degrees(v) for k, v in pr.free_angles.items()},
-            "reachable_poses": list(pr.reachable_poses),
-            "reach_limit": pr.reach_limit,
-            "generators": list(pr.generators),
-            "failing_joints": list(pr.failing_joints),
-            "failing_conditions": list(pr.failing_conditions),
-        }
+        # The construction, for the record: everything of PatternResult.to_dict but the plans.
+        info = {k: v for k, v in pr.to_dict().items()
+                if k not in ("status", "message", "plan", "rule2_plan", "table")}
         status = {OPTIMAL: OPTIMAL, RULE2: RULE2}.get(pr.status, INFEASIBLE)
         return Result(plan=plan, status=status, message=pr.message, method=self.name,
                       criterion=problem.criterion, evaluation=ev,
