@@ -23,6 +23,8 @@ The search, for an n-link planar chain with joint limits:
 4. *Pose count* (Property 1). Without ``poses``, the smallest product. With
    ``poses=M``, a union of single constructions whose counts sum to M,
    with as few parts as possible; the counts reachable that way are reported.
+   (Superposing inside a block, e.g. (5) + (6) as a 5-pose block, reaches
+   no other count: the Cartesian product distributes over the union.)
 5. *Rule 2*. A joint of q_2..q_n whose range is below pi admits no plan
    satisfying eq. (4) at all (its column's unit vectors lie in an open
    half-circle). The result then carries the Rule-2 plan: the same
