@@ -83,6 +83,18 @@ class Plan:
         kw.update(changes)
         return Plan(**kw)
 
+    def format_table(self, joint_types: tuple[str, ...] | None = None) -> str:
+        """The poses as a readable table: degrees for revolute joints, mm for prismatic ones."""
+        types = joint_types or ("revolute",) * self.n_joints
+        heads = [f"{n} [{'deg' if t == 'revolute' else 'mm'}]" for n, t in zip(self.joint_names, types)]
+        conv = np.array([np.degrees(1.0) if t == "revolute" else 1e3 for t in types])
+        vals = self.q * conv[None, :]
+        w = max(9, *(len(h) for h in heads))
+        lines = ["  pose " + " ".join(f"{h:>{w}}" for h in heads)]
+        for k, row in enumerate(vals, start=1):
+            lines.append(f"  {k:>4} " + " ".join(f"{v:>{w}.3f}" for v in row))
+        return "\n".join(lines)
+
     # -- CSV ---------------------------------------------------------------------------
     def to_csv(self, path: str | Path | None = None, degrees: bool = False) -> str:
         """Write the plan as CSV (radians, or degrees with ``_deg`` column names); return the text."""

@@ -62,3 +62,11 @@ def test_malformed_csv_raises_plan_error(tmp_path, content, fragment):
 def test_missing_plan_file(tmp_path):
     with pytest.raises(PlanError, match="does not exist"):
         load_plan(tmp_path / "nope.csv")
+
+
+def test_format_table_is_in_degrees_and_millimetres():
+    p = Plan(np.array([[np.pi / 2, 0.25], [-np.pi, 0.0]]), ("a", "b"))
+    lines = p.format_table(("revolute", "prismatic")).splitlines()
+    assert "a [deg]" in lines[0] and "b [mm]" in lines[0]
+    assert lines[1].split()[1:] == ["90.000", "250.000"]
+    assert lines[2].split()[1:] == ["-180.000", "0.000"]

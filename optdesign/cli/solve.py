@@ -67,6 +67,10 @@ def run(args: argparse.Namespace) -> int:
         if res.message:
             print(f"message: {res.message}")
         print(f"solve time: {res.solve_time_s * 1e3:.1f} ms")
+        if res.plan is not None:
+            print(f"\nposes ({res.plan.n_poses}):")
+            print(res.plan.format_table(model.joint_types))
+            print()
         if res.evaluation is not None:
             print(format_evaluation(res.evaluation))
         if args.out:
