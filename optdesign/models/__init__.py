@@ -1,6 +1,17 @@
-"""Kinematic models behind one protocol (:class:`KinematicModel`)."""
+"""Kinematic models behind one protocol (:class:`KinematicModel`).
+
+``import optdesign.models`` imports numpy only; CasADi is imported by the
+symbolic methods when they run.
+"""
 
 from .base import LIMIT_TOL, KinematicModel
+from .dh import dh_model, mdh_model
+from .identifiability import (BaseParameterModel, IdentifiabilityReport, identifiability_report,
+                              identifiable_model, require_identifiable)
 from .planar import PlanarModel
+from .spatial import SerialModel
+from .urdf import urdf_model
 
-__all__ = ["KinematicModel", "PlanarModel", "LIMIT_TOL"]
+__all__ = ["KinematicModel", "PlanarModel", "LIMIT_TOL", "SerialModel", "dh_model", "mdh_model",
+           "urdf_model", "identifiable_model", "identifiability_report", "require_identifiable",
+           "BaseParameterModel", "IdentifiabilityReport"]

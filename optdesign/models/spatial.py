@@ -1,0 +1,759 @@
+"""General serial chains in 3-D: one kinematic definition for numpy and CasADi.
+
+A chain is a list of elementary :class:`Op` s: a fixed transform, or a rotation
+about / translation along a constant unit axis by ``offset + q_j + delta_k``
+(``q_j`` a joint variable, ``delta_k`` a geometric error parameter, each
+optional). DH, modified DH and URDF chains, the base frame and the tool are all
+written as such lists (see :mod:`optdesign.models.dh`, :mod:`optdesign.models.urdf`).
+
+The forward kinematics :func:`forward` is written once over a tiny backend
+(``cos``, ``sin``, a scalar-broadcast and the constant matrices); the numpy
+backend evaluates it batched over poses ((m, 4, 4) transforms, a loop over the
+ops only), the CasADi backend for one symbolic pose.
+
+Jacobian (analytic, screw form). At the nominal robot every parameterised op
+is a pure rotation about, or translation along, its own axis, and a small
+change ``delta`` of it is the unit twist of that axis, applied in the frame
+just after the op (the op commutes with a motion along its own axis). In the
+world frame that twist has direction ``a_w = R a`` through the point
+``o = p`` (``R, p`` the frame after the op), so a measured point ``x`` moves by
+``a_w x (x - o)`` (rotation) or ``a_w`` (translation) and the orientation by
+``a_w`` (rotation) or 0. The columns are computed for all poses at once.
+
+Measurements
+------------
+``"position"``: the 3-D position of k markers, points fixed in the flange frame
+(the frame at the end of the chain); rows ``x1, y1, z1, x2, ...`` (``x, y, z``
+for one marker), metres. Tool parameters: ``tool_dx, tool_dy, tool_dz`` (one
+marker) or ``tool<j>_dx, ...`` (several), a translation of each marker along
+the flange axes.
+
+``"pose"``: the position of the tool frame (flange frame times the nominal
+tool transform) and its orientation error, rows ``x, y, z, rx, ry, rz``.
+The orientation error is the rotation vector ``phi`` with
+``R(q, params) = exp([phi]) R(q, nominal)``: a small rotation expressed in the
+world (measurement) frame, radians. Tool parameters: ``tool_dx, tool_dy,
+tool_dz, tool_drx, tool_dry, tool_drz``, a small displacement of the tool frame
+in the tool frame (translations first, then rotations about x, y, z: to first
+order, which is all the Jacobian uses, the twist ``(dx, dy, dz, drx, dry, drz)``
+of that frame, pinocchio's ``exp6`` convention).
+
+Base parameters ``base_dx, ..., base_drz``: the same small displacement of the
+robot's base frame, expressed in the base frame (after the nominal base
+transform).
+
+Parameter scales: lengths 1; every angle the same characteristic lever arm
+``angle_scale_m``, by default the reach bound of the chain (the sum of the
+lengths of all its constant translations, plus the farthest marker or the tool
+offset), which is positive and does not depend on a pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validation import readonly
+from ..errors import InvalidInputError, RobotFileError
+from .base import KinematicModel
+
+__all__ = ["Op", "SerialModel", "forward", "rot_matrix", "trans_matrix", "rpy_matrix",
+           "frame_ops", "perturbation_ops", "rotvec_from_matrix", "NUMPY", "casadi_backend"]
+
+_EYE4 = np.eye(4)
+
+
+def _skew4(axis: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``K`` (the cross-product matrix of ``axis`` in the top-left 3x3 of a 4x4) and ``K^2``."""
+    x, y, z = axis
+    K = np.zeros((4, 4))
+    K[:3, :3] = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
+    return K, K @ K
+
+
+@dataclass(frozen=True, eq=False)
+class Op:
+    """One elementary transform of a chain.
+
+    Attributes
+    ----------
+    kind : {"rot", "trans", "fixed"}
+    axis : ndarray (3,)
+        Unit axis (rot / trans), in the frame before the op.
+    offset : float
+        Nominal angle (rad) or length (m).
+    joint : int
+        Index of the joint variable added to the value, or -1.
+    param : int
+        Index of the error parameter added to the value, or -1.
+    matrix : ndarray (4, 4) or None
+        The transform of a ``"fixed"`` op.
+    """
+
+    kind: str
+    axis: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    offset: float = 0.0
+    joint: int = -1
+    param: int = -1
+    matrix: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        a = np.asarray(self.axis, dtype=float).reshape(3)
+        if self.kind in ("rot", "trans"):
+            nrm = float(np.linalg.norm(a))
+            if not np.isfinite(nrm) or nrm < 1e-12:
+                raise InvalidInputError(f"An op axis must be a finite non-zero vector; got {a.tolist()}.")
+            a = a / nrm
+            K, K2 = _skew4(a)
+            object.__setattr__(self, "_K", readonly(K))
+            object.__setattr__(self, "_K2", readonly(K2))
+            E = np.zeros((4, 4))
+            E[:3, 3] = a
+            object.__setattr__(self, "_E", readonly(E))
+        elif self.kind == "fixed":
+            if self.matrix is None:
+                raise InvalidInputError("A fixed op needs its 4x4 matrix.")
+            object.__setattr__(self, "matrix", readonly(np.asarray(self.matrix, dtype=float)))
+        else:
+            raise InvalidInputError(f"Unknown op kind {self.kind!r}.")
+        object.__setattr__(self, "axis", readonly(a))
+        object.__setattr__(self, "offset", float(self.offset))
+
+    @property
+    def varies(self) -> bool:
+        """True when the op depends on a joint variable (so on the pose)."""
+        return self.joint >= 0
+
+
+# -- the backend shim ---------------------------------------------------------------------------
+class _NumpyBackend:
+    """Values are floats or (m,) arrays; matrices (4, 4) or (m, 4, 4)."""
+
+    cos = staticmethod(np.cos)
+    sin = staticmethod(np.sin)
+
+    @staticmethod
+    def scal(v: Any) -> Any:
+        return v[:, None, None] if isinstance(v, np.ndarray) and v.ndim == 1 else v
+
+    @staticmethod
+    def const(M: NDArray[np.float64]) -> NDArray[np.float64]:
+        return M
+
+
+class _CasadiBackend:
+    """Values are CasADi SX scalars; matrices SX (4, 4)."""
+
+    def __init__(self) -> None:
+        import casadi as ca
+
+        self.ca = ca
+        self.cos = ca.cos
+        self.sin = ca.sin
+
+    @staticmethod
+    def scal(v: Any) -> Any:
+        return v
+
+    def const(self, M: NDArray[np.float64]) -> Any:
+        return self.ca.DM(np.asarray(M))
+
+
+NUMPY = _NumpyBackend()
+_CASADI: list[_CasadiBackend] = []
+
+
+def casadi_backend() -> _CasadiBackend:
+    """The CasADi backend (imports casadi on first use)."""
+    if not _CASADI:
+        _CASADI.append(_CasadiBackend())
+    return _CASADI[0]
+
+
+def op_matrix(op: Op, value: Any, B: Any) -> Any:
+    """The 4x4 transform of ``op`` at ``value`` (Rodrigues / a translation); any backend."""
+    if op.kind == "rot":
+        return B.const(_EYE4) + B.scal(B.sin(value)) * B.const(op._K) \
+            + B.scal(1.0 - B.cos(value)) * B.const(op._K2)  # type: ignore[attr-defined]
+    if op.kind == "trans":
+        return B.const(_EYE4) + B.scal(value) * B.const(op._E)  # type: ignore[attr-defined]
+    return B.const(op.matrix)
+
+
+def forward(ops: Sequence[Op], q_cols: Sequence[Any], params: Sequence[Any] | None, B: Any = NUMPY) -> Any:
+    """The transform at the end of ``ops``: the one definition of the kinematics.
+
+    ``q_cols[j]`` is joint j's value ((m,) array or a symbol), ``params[k]`` the
+    deviation of parameter k (a float or a symbol), ``None`` for the nominal robot.
+    """
+    T = B.const(_EYE4)
+    for op in ops:
+        if op.kind == "fixed":
+            T = T @ B.const(op.matrix)
+            continue
+        value: Any = op.offset
+        if op.joint >= 0:
+            value = value + q_cols[op.joint]
+        if op.param >= 0 and params is not None:
+            value = value + params[op.param]
+        T = T @ op_matrix(op, value, B)
+    return T
+
+
+def rot_matrix(axis: Sequence[float], angle: float) -> NDArray[np.float64]:
+    """4x4 rotation about ``axis`` by ``angle``."""
+    return op_matrix(Op("rot", np.asarray(axis, float)), float(angle), NUMPY)
+
+
+def trans_matrix(xyz: Sequence[float]) -> NDArray[np.float64]:
+    """4x4 translation by ``xyz``."""
+    T = np.eye(4)
+    T[:3, 3] = xyz
+    return T
+
+
+def rpy_matrix(xyz: Sequence[float], rpy: Sequence[float]) -> NDArray[np.float64]:
+    """URDF placement ``Trans(xyz) Rz(yaw) Ry(pitch) Rx(roll)``."""
+    r, p, y = (float(v) for v in rpy)
+    return (trans_matrix(xyz) @ rot_matrix((0, 0, 1), y) @ rot_matrix((0, 1, 0), p)
+            @ rot_matrix((1, 0, 0), r))
+
+
+_AXES = np.eye(3)
+_TWIST_SUFFIXES = ("dx", "dy", "dz", "drx", "dry", "drz")
+
+
+def perturbation_ops(first_param: int) -> list[Op]:
+    """Six zero-offset ops: translations along x, y, z then rotations about x, y, z.
+
+    Parameters ``first_param .. first_param+5``; to first order the twist
+    ``(dx, dy, dz, drx, dry, drz)`` of the frame they start in.
+    """
+    return ([Op("trans", _AXES[i], param=first_param + i) for i in range(3)]
+            + [Op("rot", _AXES[i], param=first_param + 3 + i) for i in range(3)])
+
+
+def frame_ops(matrix: NDArray[np.float64]) -> list[Op]:
+    """A fixed op for ``matrix`` (none when it is the identity)."""
+    M = np.asarray(matrix, dtype=float)
+    return [] if np.allclose(M, _EYE4, rtol=0, atol=0) else [Op("fixed", matrix=M)]
+
+
+def rotvec_from_matrix(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation vectors (m, 3) of rotation matrices (m, 3, 3)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R).as_rotvec()
+
+
+def _nominal_matrix(op: Op) -> NDArray[np.float64]:
+    M = op.__dict__.get("_nominal")
+    if M is None:
+        M = op_matrix(op, op.offset, NUMPY)
+        object.__setattr__(op, "_nominal", M)
+    return M
+
+
+def _rmul(T: NDArray[np.float64], op_or_C: Any, value: Any = None) -> NDArray[np.float64]:
+    """``T @ C`` for a constant 4x4 ``C``, or ``T @ op_matrix(op, value)`` for a batched value.
+
+    ``T`` is (m, 3, 4) (the top rows of homogeneous transforms). Uses
+    ``T Rot = T + sin(v) T K + (1 - cos(v)) T K^2`` and ``T Trans = T + v T E``: only
+    products with constant matrices, done as one 2-D matmul.
+    """
+    def cmul(A: NDArray[np.float64], M: NDArray[np.float64]) -> NDArray[np.float64]:
+        return (np.ascontiguousarray(A).reshape(-1, 4) @ M).reshape(A.shape)
+
+    if value is None:
+        return cmul(T, op_or_C)
+    op = op_or_C
+    v = np.asarray(value, dtype=float)[:, None, None]
+    if op.kind == "rot":
+        return T + np.sin(v) * cmul(T, op._K) + (1.0 - np.cos(v)) * cmul(T, op._K2)
+    if op.kind == "trans":
+        return T + v * cmul(T, op._E)
+    return cmul(T, op.matrix)
+
+
+# -- the model ------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class SerialModel(KinematicModel):
+    """A serial chain of elementary ops with a position or pose measurement.
+
+    Built by :func:`optdesign.models.dh.dh_model`, :func:`~optdesign.models.dh.mdh_model`
+    or :func:`optdesign.models.urdf.urdf_model`; see the module docstring for the
+    measurement, orientation error and parameter conventions.
+
+    Parameters
+    ----------
+    ops : sequence of Op
+        The chain, base to flange (tool ops included for pose measurement).
+    joint_names, joint_types : tuple of str
+    lower, upper : array (n,)
+        Joint limits (rad for revolute, m for prismatic).
+    param_names, param_kinds : tuple of str
+        One per parameter index used by the ops, then the marker parameters.
+    measurement : {"position", "pose"}
+    markers : array (k, 3)
+        Marker points in the flange frame (position measurement).
+    marker_params : bool
+        Whether each marker has 3 translation parameters (the last 3k parameters).
+    noise_std : array (r,)
+        Std of each measured row (m for positions, rad for orientations).
+    angle_scale_m : float
+        Lever arm of every angle parameter (m), > 0.
+    name, description : str
+    """
+
+    ops: tuple[Op, ...]
+    joint_names: tuple[str, ...]
+    joint_types: tuple[str, ...]
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    param_names: tuple[str, ...]
+    param_kinds: tuple[str, ...]
+    measurement: str
+    markers: NDArray[np.float64]
+    marker_params: bool
+    noise_std: NDArray[np.float64]
+    angle_scale_m: float
+    name: str = "serial"
+    description: str = ""
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        where = f"robot {self.name!r}"
+        n = len(self.joint_names)
+        lo = np.asarray(self.lower, dtype=float).reshape(-1)
+        hi = np.asarray(self.upper, dtype=float).reshape(-1)
+        if len(self.joint_types) != n or lo.size != n or hi.size != n:
+            raise RobotFileError(f"{where}: {n} joints but {len(self.joint_types)} joint types and "
+                                 f"{lo.size} joint limits.")
+        if len(set(self.joint_names)) != n:
+            raise RobotFileError(f"{where}: joint names must be distinct; got {list(self.joint_names)}.")
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise RobotFileError(f"{where}: joint limits must be finite numbers.")
+        bad = np.flatnonzero(lo > hi)
+        if bad.size:
+            j = bad[0]
+            raise RobotFileError(f"{where}: lower joint limit above upper for joint {self.joint_names[j]} "
+                                 f"({lo[j]:.6g} > {hi[j]:.6g}).")
+        if self.measurement not in ("position", "pose"):
+            raise RobotFileError(f"{where}: measurement kind must be 'position' or 'pose'; "
+                                 f"got {self.measurement!r}.")
+        mk = np.asarray(self.markers, dtype=float).reshape(-1, 3)
+        if self.measurement == "position" and mk.shape[0] < 1:
+            raise RobotFileError(f"{where}: a position measurement needs at least one marker.")
+        if self.measurement == "pose":
+            mk = np.zeros((1, 3))
+        if not np.all(np.isfinite(mk)):
+            raise RobotFileError(f"{where}: marker positions must be finite numbers.")
+        r = 6 if self.measurement == "pose" else 3 * mk.shape[0]
+        sig = np.asarray(self.noise_std, dtype=float).reshape(-1)
+        if sig.size != r or not np.all(np.isfinite(sig)) or np.any(sig <= 0):
+            raise RobotFileError(f"{where}: noise std must be {r} finite numbers > 0; got {sig.tolist()}.")
+        p = len(self.param_names)
+        if len(self.param_kinds) != p or len(set(self.param_names)) != p:
+            raise RobotFileError(f"{where}: parameter names must be distinct, one kind each.")
+        scale = float(self.angle_scale_m)
+        if not np.isfinite(scale) or scale <= 0:
+            raise RobotFileError(f"{where}: angle_scale_m must be a finite number > 0; got {scale!r}.")
+        set_(self, "ops", tuple(self.ops))
+        set_(self, "lower", readonly(lo))
+        set_(self, "upper", readonly(hi))
+        set_(self, "markers", readonly(mk))
+        set_(self, "noise_std", readonly(sig))
+        set_(self, "angle_scale_m", scale)
+        set_(self, "joint_names", tuple(self.joint_names))
+        set_(self, "joint_types", tuple(self.joint_types))
+        set_(self, "param_names", tuple(self.param_names))
+        set_(self, "param_kinds", tuple(self.param_kinds))
+        set_(self, "param_scales",
+             readonly(np.where(np.array(self.param_kinds) == "angle", scale, 1.0)))
+        set_(self, "_n_chain_params", p - (3 * mk.shape[0] if self.marker_params else 0))
+        if self.measurement == "pose":
+            meas: tuple[str, ...] = ("x", "y", "z", "rx", "ry", "rz")
+        elif mk.shape[0] == 1:
+            meas = ("x", "y", "z")
+        else:
+            meas = tuple(f"{c}{j + 1}" for j in range(mk.shape[0]) for c in "xyz")
+        set_(self, "meas_names", meas)
+
+    param_scales: NDArray[np.float64] = field(init=False, repr=False)
+    meas_names: tuple[str, ...] = field(init=False, repr=False)
+    _n_chain_params: int = field(init=False, repr=False)
+
+    # -- kinematics --------------------------------------------------------------------------------
+    def _q(self, q: Any) -> NDArray[np.float64]:
+        q = np.asarray(q, dtype=float)
+        if q.ndim == 1:
+            q = q[None, :] if self.n_joints != 1 or q.size == 1 else q[:, None]
+        if q.ndim != 2 or q.shape[1] != self.n_joints:
+            raise InvalidInputError(f"Poses for robot {self.name!r} must be an (m, {self.n_joints}) "
+                                    f"array; got shape {q.shape}.")
+        return q
+
+    def _params(self, params: Any) -> NDArray[np.float64]:
+        p = np.zeros(self.n_params) if params is None else np.asarray(params, dtype=float).reshape(-1)
+        if p.size != self.n_params:
+            raise InvalidInputError(f"Robot {self.name!r} has {self.n_params} parameters; "
+                                    f"got {p.size} values.")
+        return p
+
+    def flange(self, q: Any, params: Any = None) -> NDArray[np.float64]:
+        """Transforms (m, 4, 4) of the end of the chain (the tool frame for pose measurement)."""
+        q = self._q(q)
+        p = self._params(params)
+        T = forward(self.ops, list(q.T), list(p[:self._n_chain_params]), NUMPY)
+        return np.broadcast_to(T, (q.shape[0], 4, 4)).copy() if T.ndim == 2 else T
+
+    def _marker_points(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        mk = np.array(self.markers)
+        if self.marker_params:
+            mk = mk + p[self._n_chain_params:].reshape(-1, 3)
+        return mk
+
+    def measure(self, q: NDArray[np.float64], params: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        q = self._q(q)
+        p = self._params(params)
+        T = self.flange(q, p)
+        if self.measurement == "pose":
+            T0 = T if params is None else self.flange(q, None)
+            dR = T[:, :3, :3] @ np.swapaxes(T0[:, :3, :3], 1, 2)
+            return np.concatenate([T[:, :3, 3], rotvec_from_matrix(dR)], axis=1)
+        pts = np.einsum("mij,kj->mki", T[:, :3, :3], self._marker_points(p)) + T[:, None, :3, 3]
+        return pts.reshape(q.shape[0], -1)
+
+    def jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        q = self._q(q)
+        m = q.shape[0]
+        out = np.empty((m, self.n_meas, self.n_params))
+        chunk = 8192  # keeps the per-parameter frames of one chunk in cache
+        for s in range(0, m, chunk):
+            out[s:s + chunk] = self._jacobian_chunk(q[s:s + chunk])
+        return out
+
+    def _jacobian_chunk(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        m = q.shape[0]
+        cols = list(q.T)
+        nc = self._n_chain_params
+        # One pass. Only the top 3 rows of the batched frame T (m, 3, 4) are kept; T changes
+        # only at joint ops, constant ops accumulate into C, and the frame after each
+        # parameterised op is T @ C. Right-multiplying by a constant is one (3m, 4) @ (4, 4)
+        # product, much faster than a batched matmul of 4x4 blocks.
+        T: NDArray[np.float64] | None = None
+        C = np.eye(4)
+        axes = np.zeros((nc, 3, m))
+        origins = np.zeros((nc, 3, m))
+        is_rot = np.zeros(nc, dtype=bool)
+        for op in self.ops:
+            if op.varies:
+                T = _rmul(np.broadcast_to(C[:3], (m, 3, 4)) if T is None else _rmul(T, C), op,
+                          op.offset + cols[op.joint])
+                C = np.eye(4)
+                if op.param >= 0:
+                    axes[op.param] = (T[:, :, :3] @ op.axis).T
+                    origins[op.param] = T[:, :, 3].T
+            else:
+                C = C @ _nominal_matrix(op)
+                if op.param >= 0:
+                    a_loc, o_loc = C[:3, :3] @ op.axis, C[:3, 3]
+                    if T is None:
+                        axes[op.param], origins[op.param] = a_loc[:, None], o_loc[:, None]
+                    else:
+                        axes[op.param] = (T[:, :, :3] @ a_loc).T
+                        origins[op.param] = (T[:, :, :3] @ o_loc + T[:, :, 3]).T
+            if op.param >= 0:
+                is_rot[op.param] = op.kind == "rot"
+        Tend = np.broadcast_to(C[:3], (m, 3, 4)) if T is None else _rmul(T, C)
+        rot = np.flatnonzero(is_rot)
+        a_r = axes[rot]
+        if self.measurement == "pose":
+            points = [Tend[:, :, 3].T]
+        else:
+            points = [(Tend[:, :, :3] @ mk + Tend[:, :, 3]).T for mk in np.array(self.markers)]
+        Jt = np.zeros((self.n_params, self.n_meas, m))  # (p, r, m): every write is contiguous in m
+        for j, x in enumerate(points):
+            rows = slice(3 * j, 3 * j + 3)
+            Jt[:nc, rows] = axes  # translations; rotations are overwritten below
+            d = x[None] - origins[rot]
+            Jt[rot, 3 * j] = a_r[:, 1] * d[:, 2] - a_r[:, 2] * d[:, 1]
+            Jt[rot, 3 * j + 1] = a_r[:, 2] * d[:, 0] - a_r[:, 0] * d[:, 2]
+            Jt[rot, 3 * j + 2] = a_r[:, 0] * d[:, 1] - a_r[:, 1] * d[:, 0]
+            if self.marker_params:
+                Jt[nc + 3 * j:nc + 3 * j + 3, rows] = np.transpose(Tend[:, :, :3], (2, 1, 0))
+        if self.measurement == "pose":
+            Jt[rot, 3:] = a_r
+        return np.transpose(Jt, (2, 1, 0))
+    # -- CasADi ------------------------------------------------------------------------------------
+    def symbolic_measure(self, q: Any, params: Any) -> Any:
+        """The measurement (r, 1) as a CasADi expression of a pose ``q`` (n, 1) and parameters (p, 1).
+
+        The orientation rows are ``vee((dR - dR^T) / 2)`` with ``dR = R(q, params) R(q, 0)^T``,
+        which equals the rotation vector of :meth:`measure` to first order in the parameters
+        (so their Jacobians at the nominal robot agree).
+        """
+        ca = casadi_backend().ca
+        B = casadi_backend()
+        qs = [q[i] for i in range(self.n_joints)]
+        ps = [params[k] for k in range(self.n_params)]
+        T = forward(self.ops, qs, ps[:self._n_chain_params], B)
+        if self.measurement == "pose":
+            T0 = forward(self.ops, qs, None, B)
+            dR = T[:3, :3] @ T0[:3, :3].T
+            rv = ca.vertcat(dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]) / 2
+            return ca.vertcat(T[:3, 3], rv)
+        rows = []
+        for j in range(self.markers.shape[0]):
+            v = ca.DM(self.markers[j].reshape(3, 1))
+            if self.marker_params:
+                v = v + ca.vertcat(*ps[self._n_chain_params + 3 * j:self._n_chain_params + 3 * j + 3])
+            rows.append(T[:3, :3] @ v + T[:3, 3])
+        return ca.vertcat(*rows)
+
+    def _symbolic_jacobian_function(self) -> Any:
+        fn = self._cache.get("sym_jac")
+        if fn is None:
+            ca = casadi_backend().ca
+            qs = ca.SX.sym("q", self.n_joints)
+            ps = ca.SX.sym("p", self.n_params)
+            J = ca.jacobian(self.symbolic_measure(qs, ps), ps)
+            J = ca.substitute(J, ps, ca.DM.zeros(self.n_params))
+            fn = ca.Function(f"jac_{abs(hash(self.name)) % 10**8}", [qs], [J])
+            self._cache["sym_jac"] = fn
+        return fn
+
+    def symbolic_jacobian(self, q: Any) -> Any:
+        return self._symbolic_jacobian_function()(q)
+
+
+# -- assembling a chain ------------------------------------------------------------------------------
+class ChainBuilder:
+    """Collects the ops and parameter names of a chain, then makes the :class:`SerialModel`.
+
+    Order of the parameters: base (if any), the joints in chain order, then the
+    tool (pose) or marker (position) parameters.
+    """
+
+    def __init__(self) -> None:
+        self.ops: list[Op] = []
+        self.names: list[str] = []
+        self.kinds: list[str] = []
+
+    def param(self, name: str, kind: str) -> int:
+        """Register a parameter; returns its index."""
+        self.names.append(name)
+        self.kinds.append(kind)
+        return len(self.names) - 1
+
+    def add(self, op: Op) -> None:
+        self.ops.append(op)
+
+    def frame(self, matrix: NDArray[np.float64], prefix: str | None) -> None:
+        """A fixed frame, followed by its 6 displacement parameters ``<prefix>_dx..drz`` if ``prefix``."""
+        self.ops.extend(frame_ops(matrix))
+        if prefix:
+            first = len(self.names)
+            for s in _TWIST_SUFFIXES:
+                self.param(f"{prefix}_{s}", "angle" if s.startswith("dr") else "length")
+            self.ops.extend(perturbation_ops(first))
+
+    def reach(self, markers: NDArray[np.float64], upper_abs: dict[int, float]) -> float:
+        """Sum of the lengths of the constant translations of the chain plus the farthest marker.
+
+        ``upper_abs[j]`` is the largest |value| of prismatic joint j.
+        """
+        total = 0.0
+        for op in self.ops:
+            if op.kind == "fixed":
+                total += float(np.linalg.norm(op.matrix[:3, 3]))
+            elif op.kind == "trans":
+                total += abs(op.offset) + (upper_abs.get(op.joint, 0.0) if op.joint >= 0 else 0.0)
+        if markers.size:
+            total += float(np.max(np.linalg.norm(markers, axis=1)))
+        return total
+
+    def finish(self, *, name: str, joint_names: Sequence[str], joint_types: Sequence[str],
+               lower: NDArray[np.float64], upper: NDArray[np.float64], measurement: str,
+               markers: Any = None, tool: NDArray[np.float64] | None = None, tool_params: bool = True,
+               noise_std_m: Any = 1e-4, noise_std_rad: Any = 1e-4,
+               angle_scale_m: float | None = None, description: str = "") -> SerialModel:
+        """Close the chain with the tool (pose) or markers (position) and build the model."""
+        where = f"robot {name!r}"
+
+        def vec3(v: Any, key: str) -> NDArray[np.float64]:
+            a = np.asarray(v, dtype=float).reshape(-1)
+            if a.size == 1:
+                a = np.full(3, a[0])
+            if a.size != 3 or not np.all(np.isfinite(a)) or np.any(a <= 0):
+                raise RobotFileError(f"{where}: {key} must be a number > 0 or 3 numbers > 0; got {v!r}.")
+            return a
+
+        if measurement == "pose":
+            self.frame(np.eye(4) if tool is None else tool, "tool" if tool_params else None)
+            mk = np.zeros((0, 3))
+            sig = np.concatenate([vec3(noise_std_m, "noise_std_m"), vec3(noise_std_rad, "noise_std_rad")])
+        elif measurement == "position":
+            mk = np.zeros((1, 3)) if markers is None else np.asarray(markers, dtype=float).reshape(-1, 3)
+            k = mk.shape[0]
+            if tool_params:
+                for j in range(k):
+                    tag = "tool" if k == 1 else f"tool{j + 1}"
+                    for c in "xyz":
+                        self.param(f"{tag}_d{c}", "length")
+            sig = np.tile(vec3(noise_std_m, "noise_std_m"), k)
+        else:
+            raise RobotFileError(f"{where}: measurement kind must be 'position' or 'pose'; got {measurement!r}.")
+        lo = np.asarray(lower, dtype=float)
+        hi = np.asarray(upper, dtype=float)
+        pris = {j: max(abs(lo[j]), abs(hi[j])) for j, t in enumerate(joint_types) if t == "prismatic"}
+        scale = self.reach(mk, pris) if angle_scale_m is None else float(angle_scale_m)
+        if angle_scale_m is None and not scale > 0:
+            scale = 1.0  # a chain of pure rotations about one point: any positive scale will do
+        return SerialModel(
+            ops=tuple(self.ops), joint_names=tuple(joint_names), joint_types=tuple(joint_types),
+            lower=lo, upper=hi, param_names=tuple(self.names), param_kinds=tuple(self.kinds),
+            measurement=measurement, markers=mk if measurement == "position" else np.zeros((1, 3)),
+            marker_params=bool(tool_params and measurement == "position"), noise_std=sig,
+            angle_scale_m=scale, name=name, description=description)
+
+
+# -- the TOML sections every serial kind shares ------------------------------------------------------
+#: Keys of [robot] that every serial kind accepts (each kind adds its own).
+COMMON_ROBOT_KEYS = {"name", "kind", "description", "base_xyz_m", "base_rpy_deg", "joint_names"}
+_MEAS_KEYS = {"kind", "markers_m", "tool_xyz_m", "tool_rpy_deg", "noise_std_m", "noise_std_rad"}
+_PARAM_KEYS = {"base", "tool", "identifiable", "angle_scale_m", "identifiable_poses", "identifiable_seed"}
+
+
+@dataclass(frozen=True)
+class SerialOptions:
+    """What the [robot] base frame, [measurement] and [parameters] tables of a serial robot say."""
+
+    name: str
+    description: str
+    base: NDArray[np.float64]
+    measurement: str
+    markers: NDArray[np.float64] | None
+    tool: NDArray[np.float64] | None
+    noise_std_m: Any
+    noise_std_rad: Any
+    base_params: bool
+    tool_params: bool
+    identifiable: bool
+    angle_scale_m: float | None
+    identifiable_poses: int
+    identifiable_seed: int
+
+
+def _bool(tab: dict[str, Any], key: str, default: bool, where: str, name: str) -> bool:
+    v = tab.get(key, default)
+    if not isinstance(v, bool):
+        raise RobotFileError(f"{where}: '{key}' in [{name}] must be true or false; got {v!r}.")
+    return v
+
+
+def _int(tab: dict[str, Any], key: str, default: int, minimum: int, where: str, name: str) -> int:
+    v = tab.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+        raise RobotFileError(f"{where}: '{key}' in [{name}] must be an integer >= {minimum}; got {v!r}.")
+    return v
+
+
+def _noise(val: Any, key: str, where: str) -> Any:
+    from ..robots import number, number_list
+
+    if isinstance(val, list):
+        arr = number_list(val, key, where, 3)
+        if np.any(arr <= 0):
+            raise RobotFileError(f"{where}: '{key}' must be > 0; got {val!r}.")
+        return arr
+    return number(val, key, where, positive=True)
+
+
+def serial_options(cfg: dict[str, Any], where: str) -> SerialOptions:
+    """Parse and check the shared tables; raises RobotFileError with a one-line message."""
+    from ..robots import number_list, table
+
+    robot = table(cfg, "robot", where)
+    meas = table(cfg, "measurement", where, required=False)
+    pars = table(cfg, "parameters", where, required=False)
+    from ..robots import check_keys
+
+    check_keys(meas, _MEAS_KEYS, where, "measurement")
+    check_keys(pars, _PARAM_KEYS, where, "parameters")
+    unknown_tables = sorted(set(cfg) - {"robot", "measurement", "parameters"})
+    if unknown_tables:
+        raise RobotFileError(f"{where}: unknown table(s) {', '.join(unknown_tables)}; "
+                             "allowed: robot, measurement, parameters.")
+    name = robot.get("name", where.rsplit("/", 1)[-1].removesuffix(".toml"))
+    if not isinstance(name, str) or not name:
+        raise RobotFileError(f"{where}: 'name' in [robot] must be a non-empty string.")
+    desc = robot.get("description", "")
+    if not isinstance(desc, str):
+        raise RobotFileError(f"{where}: 'description' in [robot] must be a string.")
+
+    def placement(tab: dict[str, Any], stem: str) -> NDArray[np.float64] | None:
+        xyz_key, rpy_key = f"{stem}_xyz_m", f"{stem}_rpy_deg"
+        if xyz_key not in tab and rpy_key not in tab:
+            return None
+        xyz = number_list(tab.get(xyz_key, [0, 0, 0]), xyz_key, where, 3)
+        rpy = number_list(tab.get(rpy_key, [0, 0, 0]), rpy_key, where, 3)
+        return rpy_matrix(xyz, np.radians(rpy))
+
+    base = placement(robot, "base")
+    kind = meas.get("kind", "position")
+    if kind not in ("position", "pose"):
+        raise RobotFileError(f"{where}: [measurement] kind must be \"position\" or \"pose\"; got {kind!r}.")
+    markers = tool = None
+    if kind == "position":
+        if "tool_xyz_m" in meas or "tool_rpy_deg" in meas:
+            raise RobotFileError(f"{where}: tool_xyz_m / tool_rpy_deg are for kind = \"pose\"; "
+                                 "a position measurement takes markers_m.")
+        if "noise_std_rad" in meas:
+            raise RobotFileError(f"{where}: noise_std_rad is for kind = \"pose\" (a position "
+                                 "measurement has no orientation rows).")
+        mk = meas.get("markers_m", [[0.0, 0.0, 0.0]])
+        if not isinstance(mk, list) or not mk or not all(isinstance(p, list) for p in mk):
+            raise RobotFileError(f"{where}: 'markers_m' must be a non-empty list of [x, y, z] points.")
+        markers = np.array([number_list(p, "markers_m", where, 3) for p in mk])
+    else:
+        if "markers_m" in meas:
+            raise RobotFileError(f"{where}: markers_m is for kind = \"position\"; a pose measurement "
+                                 "takes tool_xyz_m and tool_rpy_deg.")
+        tool = placement(meas, "tool")
+    scale = pars.get("angle_scale_m")
+    if scale is not None:
+        from ..robots import number
+
+        scale = number(scale, "angle_scale_m", where, positive=True)
+    return SerialOptions(
+        name=name, description=desc, base=np.eye(4) if base is None else base, measurement=kind,
+        markers=markers, tool=tool,
+        noise_std_m=_noise(meas.get("noise_std_m", 1e-4), "noise_std_m", where),
+        noise_std_rad=_noise(meas.get("noise_std_rad", 1e-4), "noise_std_rad", where),
+        base_params=_bool(pars, "base", True, where, "parameters"),
+        tool_params=_bool(pars, "tool", True, where, "parameters"),
+        identifiable=_bool(pars, "identifiable", True, where, "parameters"),
+        angle_scale_m=scale,
+        identifiable_poses=_int(pars, "identifiable_poses", 200, 2, where, "parameters"),
+        identifiable_seed=_int(pars, "identifiable_seed", 0, 0, where, "parameters"))
+
+
+def finish_from_options(cb: ChainBuilder, opts: SerialOptions, joint_names: Sequence[str],
+                        joint_types: Sequence[str], lower: NDArray[np.float64],
+                        upper: NDArray[np.float64]) -> KinematicModel:
+    """Close the chain as the options say; wrap it in its identifiable base parameters if asked."""
+    model = cb.finish(name=opts.name, joint_names=joint_names, joint_types=joint_types, lower=lower,
+                      upper=upper, measurement=opts.measurement, markers=opts.markers, tool=opts.tool,
+                      tool_params=opts.tool_params, noise_std_m=opts.noise_std_m,
+                      noise_std_rad=opts.noise_std_rad, angle_scale_m=opts.angle_scale_m,
+                      description=opts.description)
+    if not opts.identifiable:
+        return model
+    from .identifiability import identifiable_model
+
+    return identifiable_model(model, n_poses=opts.identifiable_poses, seed=opts.identifiable_seed)

@@ -1,0 +1,278 @@
+"""Serial chains from URDF files (standard library XML parser; pinocchio not needed).
+
+The chain runs from ``base_link`` to ``tip_link`` through the joints of the
+URDF tree. Each joint contributes its placement ``origin`` (``Trans(xyz)
+Rz(yaw) Ry(pitch) Rx(roll)``) and, for a movable joint, its motion about /
+along ``axis`` (revolute and continuous: rotation by q; prismatic: translation
+by q). Fixed joints are folded into constant transforms.
+
+Error parameters: for movable joint j (numbered 1.. along the chain) the six
+``dx_j, dy_j, dz_j, drx_j, dry_j, drz_j`` displace the joint placement in the
+joint frame (after ``origin``, before the motion), i.e. to first order
+``origin -> origin * exp6((dx, dy, dz, drx, dry, drz))``, the joint placement
+variation of pinocchio's kinematic regressor (linear part first). This set is
+complete but redundant (4 of the 6 are needed per revolute axis, 2 per
+prismatic one); :func:`optdesign.models.identifiability.identifiable_model`
+reduces it to the identifiable base parameters.
+
+Joint limits: revolute and prismatic joints must have ``<limit lower upper>``;
+continuous joints default to [-180, 180] deg. Floating and planar joints are
+not serial-chain joints and are rejected.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import RobotFileError
+from .base import KinematicModel
+from .spatial import (COMMON_ROBOT_KEYS, ChainBuilder, Op, SerialModel, finish_from_options,
+                      perturbation_ops, rpy_matrix, serial_options)
+
+__all__ = ["UrdfJoint", "parse_urdf_chain", "urdf_model", "build_urdf"]
+
+_MOVABLE = ("revolute", "continuous", "prismatic")
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """One joint of the chain, as read from the URDF."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    origin: NDArray[np.float64]
+    axis: NDArray[np.float64]
+    lower: float
+    upper: float
+
+
+def _floats(text: str | None, n: int, what: str, where: str) -> NDArray[np.float64]:
+    if text is None:
+        return np.zeros(n)
+    parts = text.split()
+    try:
+        vals = np.array([float(p) for p in parts])
+    except ValueError:
+        raise RobotFileError(f"{where}: {what} must be {n} numbers; got {text!r}.") from None
+    if vals.size != n:
+        raise RobotFileError(f"{where}: {what} must be {n} numbers; got {text!r}.")
+    if not np.all(np.isfinite(vals)):
+        raise RobotFileError(f"{where}: {what} holds non-finite numbers ({text!r}).")
+    return vals
+
+
+def _float_attr(el: ET.Element, key: str, what: str, where: str, default: float | None) -> float:
+    text = el.get(key)
+    if text is None:
+        if default is None:
+            raise RobotFileError(f"{where}: {what} has no '{key}' attribute.")
+        return default
+    return float(_floats(text, 1, f"{what} '{key}'", where)[0])
+
+
+def _parse_joint(el: ET.Element, where: str) -> UrdfJoint:
+    name = el.get("name")
+    if not name:
+        raise RobotFileError(f"{where}: a <joint> has no name.")
+    what = f"joint {name!r}"
+    jtype = el.get("type")
+    if jtype not in _MOVABLE + ("fixed",):
+        raise RobotFileError(f"{where}: {what} has type {jtype!r}; a serial chain supports revolute, "
+                             "continuous, prismatic and fixed joints.")
+    parent, child = el.find("parent"), el.find("child")
+    if parent is None or not parent.get("link") or child is None or not child.get("link"):
+        raise RobotFileError(f"{where}: {what} needs <parent link=...> and <child link=...>.")
+    if el.find("mimic") is not None and jtype != "fixed":
+        raise RobotFileError(f"{where}: {what} is a mimic joint; mimic joints are not supported.")
+    org = el.find("origin")
+    xyz = _floats(None if org is None else org.get("xyz"), 3, f"{what} origin xyz", where)
+    rpy = _floats(None if org is None else org.get("rpy"), 3, f"{what} origin rpy", where)
+    ax_el = el.find("axis")
+    axis = np.array([1.0, 0.0, 0.0]) if ax_el is None else _floats(ax_el.get("xyz"), 3, f"{what} axis", where)
+    nrm = float(np.linalg.norm(axis))
+    if jtype != "fixed" and nrm < 1e-9:
+        raise RobotFileError(f"{where}: {what} has a zero axis.")
+    axis = axis / nrm if nrm > 0 else axis
+    lo, hi = -math.pi, math.pi
+    lim = el.find("limit")
+    if jtype in ("revolute", "prismatic"):
+        if lim is None:
+            raise RobotFileError(f"{where}: {what} ({jtype}) has no <limit lower=... upper=...>; "
+                                 "joint limits are needed to choose poses.")
+        lo = _float_attr(lim, "lower", f"{what} limit", where, 0.0)
+        hi = _float_attr(lim, "upper", f"{what} limit", where, 0.0)
+        if lo > hi:
+            raise RobotFileError(f"{where}: {what} has lower limit {lo:g} above upper limit {hi:g}.")
+        if lo == hi:
+            raise RobotFileError(f"{where}: {what} has equal lower and upper limits ({lo:g}); "
+                                 "declare it fixed or give its range.")
+    return UrdfJoint(name, jtype, parent.get("link", ""), child.get("link", ""),
+                     rpy_matrix(xyz, rpy), axis, lo, hi)
+
+
+def parse_urdf_chain(text: str, base_link: str | None, tip_link: str | None,
+                     where: str = "urdf") -> tuple[str, list[UrdfJoint]]:
+    """The robot name and the joints from ``base_link`` to ``tip_link``, in chain order.
+
+    ``base_link`` defaults to the root of the tree; ``tip_link`` to its only leaf
+    (an error when the tree branches). Raises RobotFileError with a one-line message.
+    """
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as e:
+        raise RobotFileError(f"{where}: not well-formed XML ({e}).") from None
+    if root.tag != "robot":
+        raise RobotFileError(f"{where}: the root element is <{root.tag}>, not <robot>.")
+    links = [el.get("name") for el in root.findall("link")]
+    if any(not n for n in links):
+        raise RobotFileError(f"{where}: a <link> has no name.")
+    if len(set(links)) != len(links):
+        dup = sorted({n for n in links if links.count(n) > 1})
+        raise RobotFileError(f"{where}: duplicate link name(s) {', '.join(dup)}.")
+    link_set = set(links)
+    joints = [_parse_joint(el, where) for el in root.findall("joint")]
+    by_child: dict[str, UrdfJoint] = {}
+    names = set()
+    for j in joints:
+        if j.name in names:
+            raise RobotFileError(f"{where}: duplicate joint name {j.name!r}.")
+        names.add(j.name)
+        for ln in (j.parent, j.child):
+            if ln not in link_set:
+                raise RobotFileError(f"{where}: joint {j.name!r} refers to link {ln!r}, which is not defined.")
+        if j.child in by_child:
+            raise RobotFileError(f"{where}: link {j.child!r} is the child of two joints "
+                                 f"({by_child[j.child].name!r} and {j.name!r}).")
+        by_child[j.child] = j
+    if not links:
+        raise RobotFileError(f"{where}: the URDF has no links.")
+    roots = [ln for ln in links if ln not in by_child]
+    if base_link is None:
+        if len(roots) != 1:
+            raise RobotFileError(f"{where}: the URDF has {len(roots)} root links ({', '.join(roots)}); "
+                                 "name base_link.")
+        base_link = roots[0]
+    if tip_link is None:
+        parents = {j.parent for j in joints}
+        leaves = [ln for ln in links if ln not in parents]
+        if len(leaves) != 1:
+            raise RobotFileError(f"{where}: the URDF tree has {len(leaves)} leaf links "
+                                 f"({', '.join(leaves)}); name tip_link.")
+        tip_link = leaves[0]
+    for key, ln in (("base_link", base_link), ("tip_link", tip_link)):
+        if ln not in link_set:
+            raise RobotFileError(f"{where}: {key} {ln!r} is not a link of the URDF "
+                                 f"(links: {', '.join(links)}).")
+    chain: list[UrdfJoint] = []
+    link = tip_link
+    while link != base_link:
+        j = by_child.get(link)
+        if j is None:
+            raise RobotFileError(f"{where}: no chain from base_link {base_link!r} to tip_link "
+                                 f"{tip_link!r} (walking up from the tip stops at link {link!r}).")
+        chain.append(j)
+        link = j.parent
+        if len(chain) > len(joints):
+            raise RobotFileError(f"{where}: the joints form a loop above link {tip_link!r}.")
+    chain.reverse()
+    if not any(j.type in _MOVABLE for j in chain):
+        raise RobotFileError(f"{where}: the chain from {base_link!r} to {tip_link!r} has no movable joint.")
+    return str(root.get("name") or "urdf"), chain
+
+
+def _chain_ops(chain: list[UrdfJoint], base: Any, base_params: bool) -> tuple[ChainBuilder, list[UrdfJoint]]:
+    cb = ChainBuilder()
+    cb.frame(np.eye(4) if base is None else np.asarray(base, dtype=float), "base" if base_params else None)
+    movable: list[UrdfJoint] = []
+    for j in chain:
+        cb.frame(j.origin, None)
+        if j.type == "fixed":
+            continue
+        k = len(movable)
+        movable.append(j)
+        first = len(cb.names)
+        for s in ("dx", "dy", "dz", "drx", "dry", "drz"):
+            cb.param(f"{s}_{k + 1}", "angle" if s.startswith("dr") else "length")
+        for op in perturbation_ops(first):
+            cb.add(op)
+        cb.add(Op("trans" if j.type == "prismatic" else "rot", j.axis, joint=k))
+    return cb, movable
+
+
+def urdf_model(source: str | Path, base_link: str | None = None, tip_link: str | None = None, *,
+               measurement: str = "position", markers: Any = None, tool: Any = None, base: Any = None,
+               base_params: bool = True, tool_params: bool = True, noise_std_m: Any = 1e-4,
+               noise_std_rad: Any = 1e-4, name: str | None = None, angle_scale_m: float | None = None,
+               lower: Any = None, upper: Any = None, description: str = "") -> SerialModel:
+    """A serial model from a URDF file (path) or URDF text (a string starting with ``<``).
+
+    Other parameters as :func:`optdesign.models.dh.dh_model`; ``lower``/``upper``
+    override the URDF joint limits.
+    """
+    if isinstance(source, Path) or not str(source).lstrip().startswith("<"):
+        path = Path(source)
+        try:
+            text = path.read_text()
+        except OSError as e:
+            raise RobotFileError(f"Cannot read URDF file {path}: {e.strerror or e}.") from None
+        where = str(path)
+    else:
+        text, where = str(source), "urdf"
+    rname, chain = parse_urdf_chain(text, base_link, tip_link, where)
+    cb, movable = _chain_ops(chain, base, base_params)
+    lo = np.array([j.lower for j in movable]) if lower is None else np.asarray(lower, dtype=float)
+    hi = np.array([j.upper for j in movable]) if upper is None else np.asarray(upper, dtype=float)
+    return cb.finish(name=name or rname, joint_names=[j.name for j in movable],
+                     joint_types=["prismatic" if j.type == "prismatic" else "revolute" for j in movable],
+                     lower=lo, upper=hi, measurement=measurement, markers=markers, tool=tool,
+                     tool_params=tool_params, noise_std_m=noise_std_m, noise_std_rad=noise_std_rad,
+                     angle_scale_m=angle_scale_m, description=description)
+
+
+_URDF_KEYS = COMMON_ROBOT_KEYS - {"joint_names"} | {"urdf", "base_link", "tip_link",
+                                                   "joint_limits_deg", "joint_limits_rad"}
+
+
+def build_urdf(cfg: dict[str, Any], base_dir: Path, where: str) -> KinematicModel:
+    """Builder of ``kind = "urdf"`` robot files: ``urdf`` (a path relative to the TOML file),
+    ``base_link``, ``tip_link``; optional ``joint_limits_deg`` overriding the URDF limits
+    (all movable joints revolute/continuous)."""
+    from ..robots import check_keys, joint_limits, table
+
+    robot = table(cfg, "robot", where)
+    check_keys(robot, _URDF_KEYS, where, "robot")
+    opts = serial_options(cfg, where)
+    rel = robot.get("urdf")
+    if not isinstance(rel, str) or not rel:
+        raise RobotFileError(f"{where}: missing urdf = \"FILE.urdf\" in [robot] (path relative to the robot file).")
+    for key in ("base_link", "tip_link"):
+        if key in robot and (not isinstance(robot[key], str) or not robot[key]):
+            raise RobotFileError(f"{where}: '{key}' must be a link name (a non-empty string).")
+    path = Path(base_dir) / rel
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise RobotFileError(f"{where}: cannot read URDF file {path}: {e.strerror or e}.") from None
+    except UnicodeDecodeError:
+        raise RobotFileError(f"{where}: URDF file {path} is not a text file.") from None
+    _, chain = parse_urdf_chain(text, robot.get("base_link"), robot.get("tip_link"), f"{where}: {rel}")
+    cb, movable = _chain_ops(chain, opts.base, opts.base_params)
+    n = len(movable)
+    lo = np.array([j.lower for j in movable])
+    hi = np.array([j.upper for j in movable])
+    if "joint_limits_deg" in robot or "joint_limits_rad" in robot:
+        if any(j.type == "prismatic" for j in movable):
+            raise RobotFileError(f"{where}: joint_limits_deg overrides only all-revolute chains; "
+                                 "set the prismatic limits in the URDF.")
+        lo, hi = joint_limits(robot, n, where)
+    types = ["prismatic" if j.type == "prismatic" else "revolute" for j in movable]
+    return finish_from_options(cb, opts, [j.name for j in movable], types, lo, hi)
