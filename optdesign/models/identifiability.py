@@ -197,6 +197,8 @@ def identifiability_report(model: KinematicModel, n_poses: int = 200, seed: int 
     beta = beta_s / s[order][:, None] * s[piv[rank:]][None, :]
     big = np.max(np.abs(beta)) if beta.size else 0.0
     beta[np.abs(beta) < _COEF_TOL * max(big, 1.0)] = 0.0
+    # The dependencies are exact (structural); drop the round-off so that 1.0000000000000018 reads 1.
+    beta = np.round(beta, 12)
     K = np.zeros((rank, p))
     pos = {int(j): i for i, j in enumerate(kept)}   # full index -> row of the base vector
     for i, j in enumerate(order):
@@ -208,7 +210,7 @@ def identifiability_report(model: KinematicModel, n_poses: int = 200, seed: int 
     merges = {names[j]: tuple((names[jk], float(K[pos[int(jk)], j])) for jk in kept
                               if K[pos[int(jk)], j] != 0.0)
               for j in dropped}
-    sv = np.linalg.svd(A, compute_uv=False)
+    sv = np.linalg.svd(R, compute_uv=False)  # A P = Q R: the same singular values, a smaller matrix
     return IdentifiabilityReport(
         robot=model.name, param_names=tuple(names), rank=rank,
         base_names=tuple(names[j] for j in kept), base_index=readonly(kept),
@@ -318,8 +320,10 @@ def identifiable_model(model: KinematicModel, n_poses: int = 200, seed: int = 0,
     >>> import numpy as np
     >>> full = dh_model([0.3, 0.2], [0, 0], [0, 0], base_params=False, tool_params=False)
     >>> m = identifiable_model(full)
-    >>> m.report.rank, m.report.unidentifiable[:3]
-    (5, ('dalpha_1', 'dd_2', 'da_2'))
+    >>> m.report.rank, m.report.unidentifiable   # the marker is on axis 2's x; d's are parallel
+    (6, ('dalpha_2', 'dd_2'))
+    >>> m.report.merges["dd_2"]
+    (('dd_1', 1.0),)
     """
     if isinstance(model, BaseParameterModel):
         model = model.full

@@ -184,12 +184,14 @@ def parse_urdf_chain(text: str, base_link: str | None, tip_link: str | None,
         if len(chain) > len(joints):
             raise RobotFileError(f"{where}: the joints form a loop above link {tip_link!r}.")
     chain.reverse()
-    if not any(j.type in _MOVABLE for j in chain):
-        raise RobotFileError(f"{where}: the chain from {base_link!r} to {tip_link!r} has no movable joint.")
     return str(root.get("name") or "urdf"), chain
 
 
-def _chain_ops(chain: list[UrdfJoint], base: Any, base_params: bool) -> tuple[ChainBuilder, list[UrdfJoint]]:
+def _chain_ops(chain: list[UrdfJoint], base: Any, base_params: bool,
+               where: str) -> tuple[ChainBuilder, list[UrdfJoint]]:
+    if not any(j.type in _MOVABLE for j in chain):
+        ends = f" from {chain[0].parent!r} to {chain[-1].child!r}" if chain else ""
+        raise RobotFileError(f"{where}: the chain{ends} has no movable joint.")
     cb = ChainBuilder()
     cb.frame(np.eye(4) if base is None else np.asarray(base, dtype=float), "base" if base_params else None)
     movable: list[UrdfJoint] = []
@@ -228,7 +230,7 @@ def urdf_model(source: str | Path, base_link: str | None = None, tip_link: str |
     else:
         text, where = str(source), "urdf"
     rname, chain = parse_urdf_chain(text, base_link, tip_link, where)
-    cb, movable = _chain_ops(chain, base, base_params)
+    cb, movable = _chain_ops(chain, base, base_params, where)
     lo = np.array([j.lower for j in movable]) if lower is None else np.asarray(lower, dtype=float)
     hi = np.array([j.upper for j in movable]) if upper is None else np.asarray(upper, dtype=float)
     return cb.finish(name=name or rname, joint_names=[j.name for j in movable],
@@ -265,7 +267,7 @@ def build_urdf(cfg: dict[str, Any], base_dir: Path, where: str) -> KinematicMode
     except UnicodeDecodeError:
         raise RobotFileError(f"{where}: URDF file {path} is not a text file.") from None
     _, chain = parse_urdf_chain(text, robot.get("base_link"), robot.get("tip_link"), f"{where}: {rel}")
-    cb, movable = _chain_ops(chain, opts.base, opts.base_params)
+    cb, movable = _chain_ops(chain, opts.base, opts.base_params, f"{where}: {rel}")
     n = len(movable)
     lo = np.array([j.lower for j in movable])
     hi = np.array([j.upper for j in movable])
