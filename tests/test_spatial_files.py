@@ -176,3 +176,17 @@ def test_bad_urdf_file(tmp_path, capsys, case):
     assert main(["evaluate", str(f), "--plan", str(plan)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and match.split()[0] in err
+
+
+def test_urdf_file_pose_and_limit_override(tmp_path):
+    import shutil
+
+    shutil.copy(DATA / "ur5.urdf", tmp_path / "ur5.urdf")
+    f = tmp_path / "r.toml"
+    f.write_text(URDF_TOML.replace('kind = "position"', 'kind = "pose"')
+                 .replace("markers_m = [[0.05, 0.0, 0.03]]", "tool_xyz_m = [0, 0, 0.1]")
+                 .replace('tip_link = "tool0"', 'tip_link = "tool0"\njoint_limits_deg = ' + str([[-90, 90]] * 6)))
+    m = load_robot(f)
+    assert m.n_params == 30  # 4R + 2P + 6 for a complete 6R model with pose measurement
+    assert np.allclose(m.lower, -np.pi / 2) and np.allclose(m.upper, np.pi / 2)
+    assert m.joint_names[0] == "shoulder_pan_joint"

@@ -24,6 +24,39 @@ joint's nominal ``d_i`` is kept in the kinematics.
 
 See :mod:`optdesign.models.spatial` for the base, tool, measurement and
 parameter-scale conventions shared with URDF robots.
+
+Robot files (``kind = "dh"`` or ``"mdh"``)::
+
+    [robot]
+    name = "ur5"
+    kind = "dh"                      # or "mdh" (modified DH; row i = a_{i-1}, alpha_{i-1}, d_i, theta_i)
+    a_m = [0.0, -0.425, -0.39225, 0.0, 0.0, 0.0]
+    alpha_deg = [90, 0, 0, 90, -90, 0]          # or alpha_rad
+    d_m = [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823]
+    theta_offset_deg = [0, 0, 0, 0, 0, 0]        # optional (or theta_offset_rad)
+    joint_types = ["revolute", ...]              # optional, "revolute"/"R" or "prismatic"/"P"
+    joint_limits_deg = [[-180, 180], ...]        # one pair per REVOLUTE joint (default +-180)
+    joint_limits_m = [[0.0, 0.3]]                # one pair per PRISMATIC joint (required)
+    joint_names = ["q1", ...]                    # optional
+    base_xyz_m = [0, 0, 0]                       # optional nominal base placement,
+    base_rpy_deg = [0, 0, 0]                     #   URDF convention Rz(y) Ry(p) Rx(r)
+    dbeta_joints = [3, 4]                        # mdh only: Hayati dbeta instead of dd
+
+    [measurement]
+    kind = "position"                # or "pose"
+    markers_m = [[0.05, 0.0, 0.03]]  # position: marker points in the flange frame
+    tool_xyz_m = [0, 0, 0.1]         # pose: nominal tool frame in the flange frame
+    tool_rpy_deg = [0, 0, 0]
+    noise_std_m = 5e-5               # a number or [sx, sy, sz] (every marker)
+    noise_std_rad = 1e-4             # pose only: a number or 3 numbers
+
+    [parameters]
+    base = true                      # the 6 base-frame parameters
+    tool = true                      # 3 per marker (position) or 6 (pose)
+    identifiable = true              # wrap in the identifiable base parameters (default)
+    angle_scale_m = 1.2              # optional lever arm of the angles (default: reach bound)
+    identifiable_poses = 200         # random poses for the rank (default 200, seed 0)
+    identifiable_seed = 0
 """
 
 from __future__ import annotations

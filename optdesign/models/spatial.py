@@ -450,25 +450,40 @@ class SerialModel(KinematicModel):
         axes = np.zeros((nc, 3, m))
         origins = np.zeros((nc, 3, m))
         is_rot = np.zeros(nc, dtype=bool)
+        # Parameterised ops seen since T last changed: (param, axis and origin relative to T).
+        pending: list[tuple[int, NDArray[np.float64], NDArray[np.float64]]] = []
+
+        def flush() -> None:
+            # All pending frames share T: map them to the world in two 2-D matmuls.
+            if not pending:
+                return
+            idx = [k for k, _, _ in pending]
+            A = np.stack([a for _, a, _ in pending], axis=1)                   # (3, k)
+            O = np.stack([np.r_[o, 1.0] for _, _, o in pending], axis=1)       # (4, k)
+            if T is None:
+                axes[idx] = A.T[:, :, None]
+                origins[idx] = O[:3].T[:, :, None]
+            else:
+                T2 = T.reshape(-1, 4)
+                axes[idx] = np.transpose((T2[:, :3] @ A).reshape(m, 3, -1), (2, 1, 0))
+                origins[idx] = np.transpose((T2 @ O).reshape(m, 3, -1), (2, 1, 0))
+            pending.clear()
+
         for op in self.ops:
             if op.varies:
+                flush()
                 T = _rmul(np.broadcast_to(C[:3], (m, 3, 4)) if T is None else _rmul(T, C), op,
                           op.offset + cols[op.joint])
                 C = np.eye(4)
                 if op.param >= 0:
-                    axes[op.param] = (T[:, :, :3] @ op.axis).T
-                    origins[op.param] = T[:, :, 3].T
+                    pending.append((op.param, op.axis, np.zeros(3)))
             else:
                 C = C @ _nominal_matrix(op)
                 if op.param >= 0:
-                    a_loc, o_loc = C[:3, :3] @ op.axis, C[:3, 3]
-                    if T is None:
-                        axes[op.param], origins[op.param] = a_loc[:, None], o_loc[:, None]
-                    else:
-                        axes[op.param] = (T[:, :, :3] @ a_loc).T
-                        origins[op.param] = (T[:, :, :3] @ o_loc + T[:, :, 3]).T
+                    pending.append((op.param, C[:3, :3] @ op.axis, C[:3, 3].copy()))
             if op.param >= 0:
                 is_rot[op.param] = op.kind == "rot"
+        flush()
         Tend = np.broadcast_to(C[:3], (m, 3, 4)) if T is None else _rmul(T, C)
         rot = np.flatnonzero(is_rot)
         a_r = axes[rot]

@@ -18,6 +18,13 @@ reduces it to the identifiable base parameters.
 Joint limits: revolute and prismatic joints must have ``<limit lower upper>``;
 continuous joints default to [-180, 180] deg. Floating and planar joints are
 not serial-chain joints and are rejected.
+
+Robot files (``kind = "urdf"``): ``[robot]`` takes ``urdf = "ur5.urdf"`` (relative
+to the TOML file), ``base_link`` and ``tip_link`` (defaults: the root link and
+the only leaf), the optional ``base_xyz_m`` / ``base_rpy_deg`` and
+``joint_limits_deg`` (overrides the URDF limits of an all-revolute chain);
+``[measurement]`` and ``[parameters]`` as for DH robots (:mod:`optdesign.models.dh`).
+Joint names are the URDF's.
 """
 
 from __future__ import annotations

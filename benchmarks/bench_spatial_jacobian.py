@@ -1,0 +1,57 @@
+"""Speed of the batched screw-form Jacobian of the spatial models.
+
+Baseline, in the same process: the central finite-difference Jacobian of
+``measure`` (2p batched forward-kinematics calls), which is what the analytic
+form replaces. Prints seconds for 10^5 poses and the ratio baseline / analytic.
+
+    python benchmarks/bench_spatial_jacobian.py [n_poses]
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from optdesign.robots import load_example
+
+
+def best_of(fn, repeat: int = 3) -> float:
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return min(ts)
+
+
+def fd_jacobian(model, q, h=1e-6):
+    J = np.empty((q.shape[0], model.n_meas, model.n_params))
+    for k in range(model.n_params):
+        e = np.zeros(model.n_params)
+        e[k] = h
+        J[:, :, k] = (model.measure(q, e) - model.measure(q, -e)) / (2 * h)
+    return J
+
+
+def main(n: int = 100_000) -> None:
+    from optdesign.models.dh import dh_model
+
+    cases = {name: load_example(name).full for name in ("ur5", "puma560", "ur5-urdf")}
+    ur5 = load_example("ur5").full
+    cases["ur5-pose"] = dh_model([0.0, -0.425, -0.39225, 0.0, 0.0, 0.0], np.radians([90, 0, 0, 90, -90, 0]),
+                                 [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823], measurement="pose",
+                                 lower=ur5.lower, upper=ur5.upper)
+    print(f"{'robot':<10} {'r':>2} {'p':>3}  analytic (s)  FD of measure (s)  ratio  max rel diff")
+    for name, m in cases.items():
+        q = m.random_poses(n, np.random.default_rng(0))
+        ta = best_of(lambda: m.jacobian(q))
+        tf = best_of(lambda: fd_jacobian(m, q), repeat=1)
+        J, Jf = m.jacobian(q[:1000]), fd_jacobian(m, q[:1000])
+        err = np.max(np.abs(J - Jf)) / np.max(np.abs(J))
+        print(f"{name:<10} {m.n_meas:>2} {m.n_params:>3}  {ta:12.3f}  {tf:17.3f}  {tf / ta:5.1f}  {err:.1e}")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 100_000)
