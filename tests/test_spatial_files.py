@@ -190,3 +190,15 @@ def test_urdf_file_pose_and_limit_override(tmp_path):
     assert m.n_params == 30  # 4R + 2P + 6 for a complete 6R model with pose measurement
     assert np.allclose(m.lower, -np.pi / 2) and np.allclose(m.upper, np.pi / 2)
     assert m.joint_names[0] == "shoulder_pan_joint"
+
+
+def test_models_pickle_without_their_casadi_cache():
+    import pickle
+
+    ca = pytest.importorskip("casadi")
+    m = load_example("ur5-urdf")
+    m.symbolic_jacobian(ca.SX.sym("q", 6))  # fills the cache
+    m2 = pickle.loads(pickle.dumps(m))
+    q = m.random_poses(3, np.random.default_rng(4))
+    assert np.array_equal(m2.jacobian(q), m.jacobian(q))
+    assert np.allclose(np.array(m2.symbolic_jacobian(ca.DM(q[0]))), m.jacobian(q[:1])[0], atol=1e-12)

@@ -308,7 +308,7 @@ class SerialModel(KinematicModel):
     name, description : str
     """
 
-    ops: tuple[Op, ...]
+    ops: tuple[Op, ...] = field(repr=False)
     joint_names: tuple[str, ...]
     joint_types: tuple[str, ...]
     lower: NDArray[np.float64]
@@ -386,6 +386,12 @@ class SerialModel(KinematicModel):
     param_scales: NDArray[np.float64] = field(init=False, repr=False)
     meas_names: tuple[str, ...] = field(init=False, repr=False)
     _n_chain_params: int = field(init=False, repr=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The cached CasADi function is rebuilt on demand; models pickle without it (multiprocessing).
+        state = dict(self.__dict__)
+        state["_cache"] = {}
+        return state
 
     # -- kinematics --------------------------------------------------------------------------------
     def _q(self, q: Any) -> NDArray[np.float64]:
@@ -700,10 +706,6 @@ def serial_options(cfg: dict[str, Any], where: str) -> SerialOptions:
 
     check_keys(meas, _MEAS_KEYS, where, "measurement")
     check_keys(pars, _PARAM_KEYS, where, "parameters")
-    unknown_tables = sorted(set(cfg) - {"robot", "measurement", "parameters"})
-    if unknown_tables:
-        raise RobotFileError(f"{where}: unknown table(s) {', '.join(unknown_tables)}; "
-                             "allowed: robot, measurement, parameters.")
     name = robot.get("name", where.rsplit("/", 1)[-1].removesuffix(".toml"))
     if not isinstance(name, str) or not name:
         raise RobotFileError(f"{where}: 'name' in [robot] must be a non-empty string.")
