@@ -207,3 +207,16 @@ def test_bad_tables_raise(kwargs, match):
 def test_dbeta_only_for_modified_dh_and_valid_joints():
     with pytest.raises(RobotFileError, match="dbeta_joints"):
         mdh_model(**UR5, dbeta_joints=[7])
+
+
+def test_batched_forward_equals_the_reference_forward():
+    from optdesign.models.spatial import forward_batched
+
+    for conv, meas in (("dh", "position"), ("mdh-dbeta", "pose")):
+        model = make(conv, meas, True, True)
+        rng = np.random.default_rng(12)
+        q = model.random_poses(7, rng)
+        p = rng.normal(scale=0.05, size=model.n_params)
+        ref = forward(model.ops, list(q.T), list(p), NUMPY)
+        assert np.allclose(forward_batched(model.ops, q, p), ref[:, :3], atol=1e-13)
+        assert np.allclose(model.flange(q, p), ref, atol=1e-13)

@@ -278,6 +278,30 @@ def _rmul(T: NDArray[np.float64], op_or_C: Any, value: Any = None) -> NDArray[np
     return cmul(T, op.matrix)
 
 
+def forward_batched(ops: Sequence[Op], q: NDArray[np.float64],
+                    params: NDArray[np.float64] | None) -> NDArray[np.float64]:
+    """:func:`forward` with the numpy backend, evaluated faster: the top rows (m, 3, 4).
+
+    The same op matrices (:func:`op_matrix`); the ops that do not depend on the pose
+    are multiplied together as 4x4 constants, and each joint op is applied to the
+    batch by :func:`_rmul`. A test holds it equal to :func:`forward`.
+    """
+    m = q.shape[0]
+    T: NDArray[np.float64] | None = None
+    C = np.eye(4)
+    for op in ops:
+        value: Any = op.offset
+        if op.param >= 0 and params is not None:
+            value = value + params[op.param]
+        if op.varies:
+            T = _rmul(np.broadcast_to(C[:3], (m, 3, 4)) if T is None else _rmul(T, C), op,
+                      value + q[:, op.joint])
+            C = np.eye(4)
+        else:
+            C = C @ op_matrix(op, value, NUMPY)
+    return np.broadcast_to(C[:3], (m, 3, 4)).copy() if T is None else _rmul(T, C)
+
+
 # -- the model ------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class SerialModel(KinematicModel):
@@ -414,8 +438,11 @@ class SerialModel(KinematicModel):
         """Transforms (m, 4, 4) of the end of the chain (the tool frame for pose measurement)."""
         q = self._q(q)
         p = self._params(params)
-        T = forward(self.ops, list(q.T), list(p[:self._n_chain_params]), NUMPY)
-        return np.broadcast_to(T, (q.shape[0], 4, 4)).copy() if T.ndim == 2 else T
+        T34 = forward_batched(self.ops, q, p[:self._n_chain_params])
+        T = np.zeros((q.shape[0], 4, 4))
+        T[:, :3] = T34
+        T[:, 3, 3] = 1.0
+        return T
 
     def _marker_points(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         mk = np.array(self.markers)
