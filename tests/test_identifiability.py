@@ -152,6 +152,11 @@ def test_planar_model_is_fully_identifiable():
     pm = PlanarModel([1.0, 0.8, 0.5], [-3, -3, -3], [3, 3, 3], 1e-4)
     rep = identifiability_report(pm)
     assert rep.rank == 6 and not rep.unidentifiable
+    # the wrapped planar model keeps its pose-independent information diagonal (Hadamard bounds)
+    m = identifiable_model(pm)
+    q = pm.random_poses(9, np.random.default_rng(0))
+    M = information_matrix(m.weighted_jacobian(q))
+    assert np.allclose(np.diag(M), 9 * m.information_diagonal_per_pose())
 
 
 def test_require_identifiable_and_errors():

@@ -285,6 +285,11 @@ class BaseParameterModel(KinematicModel):
     def description(self) -> str:
         return str(getattr(self.full, "description", ""))
 
+    def information_diagonal_per_pose(self) -> NDArray[np.float64] | None:
+        # Kept columns are the full model's columns, so a pose-independent diagonal carries over.
+        d = self.full.information_diagonal_per_pose()
+        return None if d is None else np.asarray(d)[self._idx]
+
     # -- maps between the parameter sets -------------------------------------------------------------
     def full_params(self, base_params: Any) -> NDArray[np.float64]:
         """Full parameter vector (p,) of a base-parameter vector (dropped parameters zero)."""
