@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
-import numpy as np
+import os
+
+# Two xdist workers on two cores: threaded BLAS in each only adds contention (an SVD of
+# 2400 x 48 went from 2 ms to 0.4 s). Must be set before numpy is imported.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
 import pytest
 
 from optdesign import PlanarModel, load_example, load_plan
