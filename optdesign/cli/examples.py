@@ -14,6 +14,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_json_argument(p)
 
 
+def describe(model) -> str:  # noqa: ANN001
+    """One line: kind, joints, measured coordinates, identifiable parameters."""
+    full = getattr(model, "full", model)
+    kind = type(full).__name__.replace("Model", "").lower() or "model"
+    params = f"{model.n_params} parameters"
+    if full is not model:
+        params = f"{model.n_params} identifiable of {full.n_params} parameters"
+    meas = ",".join(model.meas_names)
+    return f"{kind}, {model.n_joints} joints, measures ({meas}), {params}"
+
+
 def run(args: argparse.Namespace) -> int:
     from ..robots import list_examples, load_example
 
@@ -23,8 +34,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print("robots (use with --example NAME):")
     for name in ex["robots"]:
-        m = load_example(name)
-        print(f"  {name:<16} {type(m).__name__}, {m.n_joints} joints, {m.n_params} parameters")
+        print(f"  {name:<16} {describe(load_example(name))}")
     print("plans (use with --plan NAME):")
     for name in ex["plans"]:
         print(f"  {name}")
