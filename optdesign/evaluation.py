@@ -163,17 +163,32 @@ def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
     )
 
 
+def position_rows(model: KinematicModel) -> tuple[NDArray[np.int64], int]:
+    """Indices of the measured rows that are positions (x, y, z of each marker), and the marker count.
+
+    Orientation rows of a pose measurement (rx, ry, rz) are left out, so rho stays a length.
+    """
+    import re
+
+    rows = np.array([i for i, n in enumerate(model.meas_names) if re.fullmatch(r"[xyz]\d*", n)], dtype=np.int64)
+    letters = {model.meas_names[i][0] for i in rows}
+    markers = max(1, len(rows) // max(1, len(letters)))
+    return rows, markers
+
+
 def position_error_rms(model: KinematicModel, cov: NDArray[np.float64],
                        q: NDArray[np.float64]) -> NDArray[np.float64]:
     """RMS error of the measured point after calibration, at each pose of ``q`` (m, n).
 
-    ``rho(q) = sqrt(trace(J(q) C J(q)^T))`` with C the parameter covariance: the
+    ``rho(q) = sqrt(trace(J_p(q) C J_p(q)^T) / n_markers)`` with C the parameter
+    covariance and J_p the position rows of the measurement Jacobian: the
     root-mean-square length of the predicted position error that the
-    identification noise leaves at pose q (the seed paper's rho, Fig. 1). Same
-    units as the measurement (metres for positions). Vectorised over poses.
+    identification noise leaves at pose q (the seed paper's rho, Fig. 1),
+    averaged over the markers. Metres. Vectorised over poses.
     """
-    J = model.jacobian(np.atleast_2d(q))
-    return np.sqrt(np.einsum("kri,ij,krj->k", J, np.asarray(cov, dtype=float), J))
+    rows, markers = position_rows(model)
+    J = model.jacobian(np.atleast_2d(q))[:, rows, :]
+    return np.sqrt(np.einsum("kri,ij,krj->k", J, np.asarray(cov, dtype=float), J) / markers)
 
 
 def format_std(value: float, kind: str) -> tuple[str, str]:

@@ -127,3 +127,27 @@ def test_rho_equals_sigma_for_a_diagonal_plan(paper6, paper6_plan, rng):
     rho = position_error_rms(paper6, C.covariance(M), paper6.random_poses(50, rng))
     # diagonal M: trace(J C J^T) = sigma^2/m * 2n = sigma^2 for n = 6, m = 12
     np.testing.assert_allclose(rho, 1e-4, rtol=1e-10)
+
+
+def test_rho_uses_position_rows_only_and_averages_markers(rng):
+    from optdesign.evaluation import position_error_rms
+    from optdesign.models.dh import dh_model
+
+    a, alpha, d = [0, 0.4, 0.3], [np.pi / 2, 0, 0], [0.3, 0, 0]
+    pose = dh_model(a, alpha, d, measurement="pose", noise_std_m=1e-4, noise_std_rad=1e-3)
+    pos = dh_model(a, alpha, d, measurement="position", noise_std_m=1e-4)
+    two = dh_model(a, alpha, d, markers=[[0.1, 0, 0], [0, 0.1, 0]], noise_std_m=1e-4)
+    q = pose.random_poses(6, rng)
+    C = np.diag(rng.uniform(1e-9, 1e-8, pose.n_params))
+    J = pose.jacobian(q)[:, :3, :]
+    expect = np.sqrt(np.einsum("kri,ij,krj->k", J, C, J))
+    np.testing.assert_allclose(position_error_rms(pose, C, q), expect, rtol=1e-12)
+    # one marker at the flange: the position model's rows are the pose model's first three
+    Cp = np.diag(rng.uniform(1e-9, 1e-8, pos.n_params))
+    Jp = pos.jacobian(q)
+    np.testing.assert_allclose(position_error_rms(pos, Cp, q),
+                               np.sqrt(np.einsum("kri,ij,krj->k", Jp, Cp, Jp)), rtol=1e-12)
+    C2 = np.diag(rng.uniform(1e-9, 1e-8, two.n_params))
+    J2 = two.jacobian(q)
+    per_marker = [np.einsum("kri,ij,krj->k", J2[:, s, :], C2, J2[:, s, :]) for s in (slice(0, 3), slice(3, 6))]
+    np.testing.assert_allclose(position_error_rms(two, C2, q) ** 2, (per_marker[0] + per_marker[1]) / 2, rtol=1e-12)
