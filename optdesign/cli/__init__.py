@@ -20,6 +20,8 @@ COMMANDS: dict[str, str] = {
     "solve": "solve",
     "evaluate": "evaluate",
     "examples": "examples",
+    "simulate": "simulate",
+    "bench": "bench",
 }
 
 EXIT_USAGE = 2

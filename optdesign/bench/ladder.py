@@ -1,0 +1,111 @@
+"""Pattern-only against numerically optimised plans over a ladder of joint-limit tightness."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..models import PlanarModel
+from .common import (Context, available_suite_methods, best_of, efficiencies, fmt, md_table,
+                     missing_methods, random_plan, regular_plan, run_method, tightest_bounds)
+
+NAME = "ladder"
+TITLE = "Pattern-only vs numerically optimised plans as the joint limits tighten (paper-6dof, 12 poses)"
+
+FACTORS = (1.0, 0.8, 0.6, 0.45, 0.3)
+#: The last rung: every range set to this width (just under pi) around its centre.
+ALL_BELOW_PI_DEG = 170.0
+
+
+def cases() -> list[tuple[str, PlanarModel]]:
+    """The ladder: the paper's limits scaled around their centres, then every range 170 deg."""
+    from ..robots import load_example
+
+    base = load_example("paper-6dof")
+    lo, hi = np.asarray(base.lower), np.asarray(base.upper)
+    c, h = (lo + hi) / 2, (hi - lo) / 2
+    out = []
+    for f in FACTORS:
+        out.append((f"x{f:g}", PlanarModel(base.link_lengths, c - f * h, c + f * h, base.noise_std_m,
+                                           name=f"paper-6dof-x{f:g}")))
+    half = np.minimum(h, math.radians(ALL_BELOW_PI_DEG) / 2)
+    out.append((f"all{ALL_BELOW_PI_DEG:g}", PlanarModel(base.link_lengths, c - half, c + half,
+                                                         base.noise_std_m, name="paper-6dof-all170")))
+    return out
+
+
+def run(ctx: Context) -> dict[str, Any]:
+    m = 12
+    draws = 20 if ctx.quick else 100
+    methods = available_suite_methods()
+    the_cases = cases()
+    if ctx.quick:
+        the_cases = [the_cases[0], the_cases[3], the_cases[5]]
+    rows = []
+    for label, model in the_cases:
+        ranges = np.degrees(np.asarray(model.upper) - np.asarray(model.lower))
+        for crit in ("D", "A"):
+            ctx.log(f"  ladder: case {label}, criterion {crit}")
+            res = []
+            for meth in methods:
+                r = run_method(model, m, meth, crit, seed=ctx.seed)
+                if meth == "pattern" and r["status"] == "rule2":
+                    r["method"] = "pattern (Rule-2 plan)"
+                if r.get("n_poses") not in (None, m):
+                    r["message"] = f"{r.get('message', '')} [returned {r['n_poses']} poses]"
+                res.append(r)
+            rng = np.random.default_rng(ctx.seed + 11)
+            for name, gen in ((f"best of {draws} random", random_plan), (f"best of {draws} regular", regular_plan)):
+                b = best_of(model, m, draws, gen, crit, rng)
+                b["method"] = name
+                res.append(b)
+            bounds = tightest_bounds(model, m, res)
+            p = model.n_params
+            for r in res:
+                r["d_eff"], r["a_eff"] = efficiencies(r, bounds, p)
+                r.pop("q", None)
+            key = "d_eff" if crit == "D" else "a_eff"
+            ok = [r for r in res if r[key] is not None and r["status"] not in ("error", "solver_error")]
+            ok.sort(key=lambda r: -r[key])
+            winner = ok[0] if ok else None
+            margin = (winner[key] - ok[1][key]) if len(ok) > 1 else None
+            rows.append({"case": label, "ranges_deg": ranges.tolist(), "all_below_pi": bool(np.all(ranges < 180)),
+                         "criterion": crit, "bound_source": None if bounds is None else bounds.source,
+                         "results": res, "winner": None if winner is None else winner["method"],
+                         "runner_up": ok[1]["method"] if len(ok) > 1 else None, "margin": margin})
+    return {"name": NAME, "poses": m, "draws": draws, "methods_run": methods,
+            "methods_missing": missing_methods(), "cases": rows}
+
+
+def markdown(d: dict[str, Any], baseline_s: float) -> str:
+    lines = []
+    if d["methods_missing"]:
+        lines.append(f"**Not run (method not registered in this build):** {', '.join(d['methods_missing'])}. "
+                     "Re-run `python benchmarks/run.py --only ladder` after merging them.")
+        lines.append("")
+    lines.append("Efficiency against the tightest certified bound of the case (Hadamard for the planar "
+                 "chain, or a method's own certified bound when tighter). Time in ms and as a multiple of "
+                 f"one evaluate call ({baseline_s * 1e6:.1f} us).")
+    for row in d["cases"]:
+        key = "d_eff" if row["criterion"] == "D" else "a_eff"
+        lines.append("")
+        lines.append(f"**Case {row['case']}**, criterion {row['criterion']}: ranges "
+                     f"{', '.join(f'{r:.0f}' for r in row['ranges_deg'])} deg"
+                     f"{' (all < 180 deg: Rule 2 everywhere)' if row['all_below_pi'] else ''}; "
+                     f"bound: {row['bound_source']}")
+        lines.append("")
+        tab = []
+        for r in row["results"]:
+            tab.append([r["method"], r["status"], fmt(r["d_eff"]), fmt(r["a_eff"]),
+                        fmt(r["time_s"] * 1e3, ".1f"), fmt(r["time_s"] / baseline_s, ".0f")])
+        lines.append(md_table(["method", "status", "D-eff", "A-eff", "time ms", "x evaluate"], tab))
+        if row["winner"]:
+            mg = f" by {row['margin']:.4f} {key} over {row['runner_up']}" if row["margin"] is not None else ""
+            lines.append("")
+            lines.append(f"Winner ({row['criterion']}): **{row['winner']}**{mg}.")
+        errs = [r for r in row["results"] if r["status"] == "error"]
+        for r in errs:
+            lines.append(f"- {r['method']} failed: {r['message']}")
+    return "\n".join(lines)

@@ -1,0 +1,111 @@
+"""Peers: FIGAROH's pose selection and a plain greedy against optdesign, k = 12..30 of 1000 candidates."""
+
+from __future__ import annotations
+
+import io
+import time
+import warnings
+from contextlib import redirect_stderr, redirect_stdout
+from typing import Any
+
+import numpy as np
+
+from .common import Context, d_bound, greedy_select, logdet_of, md_table, try_select
+
+NAME = "peers"
+TITLE = "Peers: FIGAROH (SOCP relaxation + weight threshold) and plain greedy vs optdesign"
+
+
+def figaroh_weights(blocks: np.ndarray) -> tuple[np.ndarray | None, float, str]:
+    """FIGAROH's D-optimal relaxation (its SOCPOptimizer: picos + CVXOPT) on our candidate blocks.
+
+    Returns (weights or None, solve time, message). The blocks are scaled by
+    their largest entry first: det^(1/p) is scale-invariant up to a constant,
+    and CVXOPT behaves better on O(1) numbers.
+    """
+    try:
+        with warnings.catch_warnings(), redirect_stderr(io.StringIO()), redirect_stdout(io.StringIO()):
+            warnings.simplefilter("ignore")
+            from figaroh.optimal.base_optimal_calibration import SOCPOptimizer
+    except Exception as e:  # noqa: BLE001
+        return None, 0.0, f"figaroh not importable here: {type(e).__name__}: {e}"
+    N = blocks.shape[0]
+    b = blocks / np.abs(blocks).max()
+    X = {i: b[i].T @ b[i] for i in range(N)}
+    t0 = time.perf_counter()
+    try:
+        with redirect_stdout(io.StringIO()):
+            w, _ = SOCPOptimizer(X, {"NbSample": N}).solve()
+    except Exception as e:  # noqa: BLE001
+        return None, time.perf_counter() - t0, f"figaroh SOCP failed: {type(e).__name__}: {e}"
+    return np.asarray(w), time.perf_counter() - t0, "ok"
+
+
+def run(ctx: Context) -> dict[str, Any]:
+    from ..robots import list_examples, load_example
+
+    arm = "ur5" if "ur5" in list_examples()["robots"] else "paper-6dof"
+    model = load_example(arm)
+    N = 200 if ctx.quick else 1000
+    ks = (12, 21, 30) if ctx.quick else tuple(range(12, 31, 3))
+    blocks = model.weighted_jacobian(model.random_poses(N, np.random.default_rng(ctx.seed + 99)))
+    p = model.n_params
+    ctx.log(f"  peers: FIGAROH SOCP on {N} candidates of {arm}")
+    w, t_fig, msg = figaroh_weights(blocks)
+    thr = None
+    if w is not None:
+        # FIGAROH's own rule: keep every candidate whose weight exceeds eps_opt = 1e-5.
+        sel = np.flatnonzero(w > 1e-5)
+        thr = {"count": int(sel.size), "log_det": logdet_of(blocks, sel), "time_s": t_fig}
+    rows = []
+    for k in ks:
+        ctx.log(f"  peers: k = {k}")
+        ub = d_bound(blocks, k, iters=150 if ctx.quick else 400)
+        t0 = time.perf_counter()
+        g = greedy_select(blocks, k)
+        tg = time.perf_counter() - t0
+        row: dict[str, Any] = {"k": k, "bound": ub,
+                               "greedy": {"time_s": tg, "d_eff": float(np.exp((logdet_of(blocks, g) - ub) / p))}}
+        if w is not None:
+            top = np.argsort(-w)[:k]
+            row["figaroh_topk"] = {"time_s": t_fig, "d_eff": float(np.exp((logdet_of(blocks, top) - ub) / p))}
+        sel = try_select(blocks, k)
+        if sel.get("status") == "ok":
+            sel["d_eff"] = float(np.exp((sel["log_det"] - ub) / p))
+        row["optdesign"] = sel
+        rows.append(row)
+    if thr is not None:
+        ubt = d_bound(blocks, thr["count"], iters=150 if ctx.quick else 400)
+        thr["d_eff"] = float(np.exp((thr["log_det"] - ubt) / p))
+    return {"name": NAME, "arm": arm, "p": p, "N": N, "figaroh": msg, "figaroh_threshold": thr,
+            "figaroh_time_s": t_fig, "rows": rows}
+
+
+def markdown(d: dict[str, Any], baseline_s: float) -> str:
+    lines = [f"Candidates: {d['N']} random poses of {d['arm']} (p = {d['p']}). D-efficiency = "
+             "(det M / bound)^(1/p) against a certified bound for k poses from these candidates "
+             "(approximate-design relaxation, Atwood's bound). Times in ms and as a multiple of one evaluate "
+             f"call ({baseline_s * 1e6:.1f} us)."]
+    if d["arm"] != "ur5":
+        lines.append("(ur5 is not shipped in this build: the 6-joint planar paper-6dof stands in for a 6-axis arm.)")
+    if d["figaroh"] != "ok":
+        lines.append(f"**FIGAROH:** {d['figaroh']}")
+    else:
+        t = d["figaroh_threshold"]
+        lines.append(f"**FIGAROH** (figaroh 1.0.2, `SOCPOptimizer`: max det(sum w_i X_i)^(1/p), sum w <= 1, "
+                     f"picos + CVXOPT; one solve for all k) took {d['figaroh_time_s'] * 1e3:.0f} ms = "
+                     f"{d['figaroh_time_s'] / baseline_s:.0f} x evaluate. Its own weight threshold "
+                     f"(w > 1e-5) keeps {t['count']} candidates, D-eff {t['d_eff']:.4f} for that count; it does "
+                     "not let the user choose k, so for each k we also take its top-k weights.")
+    lines.append("")
+    rows = []
+    for r in d["rows"]:
+        od = r["optdesign"]
+        ods = (f"{od['d_eff']:.4f} / {od['time_s'] * 1e3:.1f}" if od.get("status") == "ok"
+               else od.get("message", od.get("status")))
+        fk = r.get("figaroh_topk")
+        rows.append([r["k"], f"{r['greedy']['d_eff']:.4f} / {r['greedy']['time_s'] * 1e3:.1f}",
+                     "n/a" if fk is None else f"{fk['d_eff']:.4f} / {fk['time_s'] * 1e3:.0f}", ods])
+    lines.append(md_table(["k", "greedy D-eff / ms", "FIGAROH top-k D-eff / ms", "optdesign.select D-eff / ms"],
+                          rows))
+    return "\n".join(lines)

@@ -1,0 +1,100 @@
+"""Scaling: time and efficiency as poses m, links n and candidates N grow."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from ..models import PlanarModel
+from .common import (Context, available_suite_methods, best_of, d_bound, efficiencies, fmt, greedy_select,
+                     logdet_of, md_table, random_plan, run_method, tightest_bounds, try_select)
+
+NAME = "scaling"
+TITLE = "Scaling: poses m, links n, candidates N"
+
+
+def planar_robot(n: int) -> PlanarModel:
+    """A generated n-link planar arm: lengths from 1.0 m down to 0.3 m, joints +-170 deg, sigma 0.1 mm."""
+    lengths = np.linspace(1.0, 0.3, n)
+    lim = np.radians(170.0)
+    return PlanarModel(lengths, np.full(n, -lim), np.full(n, lim), 1e-4, name=f"planar-{n}")
+
+
+def _methods_on(ctx: Context, model: Any, m: int, draws: int) -> list[dict[str, Any]]:
+    res = [run_method(model, m, meth, "D", seed=ctx.seed) for meth in available_suite_methods()]
+    b = best_of(model, m, draws, random_plan, "D", np.random.default_rng(ctx.seed + 5))
+    b["method"] = f"best of {draws} random"
+    res.append(b)
+    bounds = tightest_bounds(model, m, res)
+    for r in res:
+        r["d_eff"], r["a_eff"] = efficiencies(r, bounds, model.n_params)
+        r.pop("q", None)
+    return res
+
+
+def run(ctx: Context) -> dict[str, Any]:
+    from ..robots import load_example
+
+    draws = 20 if ctx.quick else 100
+    out: dict[str, Any] = {"name": NAME, "draws": draws, "poses": [], "links": [], "candidates": []}
+    base = load_example("paper-6dof")
+    for m in ((12, 24) if ctx.quick else (12, 24, 48)):
+        ctx.log(f"  scaling: m = {m}")
+        out["poses"].append({"m": m, "results": _methods_on(ctx, base, m, draws)})
+    for n in ((3, 6) if ctx.quick else (3, 6, 9, 12)):
+        ctx.log(f"  scaling: n = {n}")
+        model = planar_robot(n)
+        out["links"].append({"n": n, "m": 2 * n, "results": _methods_on(ctx, model, 2 * n, draws)})
+    k = 12
+    for N in ((10 ** 3, 10 ** 4) if ctx.quick else (10 ** 3, 10 ** 4, 10 ** 5)):
+        ctx.log(f"  scaling: N = {N} candidates")
+        blocks = base.weighted_jacobian(base.random_poses(N, np.random.default_rng(ctx.seed + N)))
+        t0 = time.perf_counter()
+        g = greedy_select(blocks, k)
+        tg = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        ub = d_bound(blocks, k, iters=100 if ctx.quick else 300)
+        tb = time.perf_counter() - t0
+        sel = try_select(blocks, k)
+        p = base.n_params
+        row = {"N": N, "k": k, "bound": ub, "bound_time_s": tb,
+               "greedy": {"time_s": tg, "d_eff": float(np.exp((logdet_of(blocks, g) - ub) / p))},
+               "select": sel}
+        if sel.get("status") == "ok":
+            row["select"]["d_eff"] = float(np.exp((sel["log_det"] - ub) / p))
+        out["candidates"].append(row)
+    return out
+
+
+def markdown(d: dict[str, Any], baseline_s: float) -> str:
+    lines = [f"D-criterion; efficiency against the tightest certified bound (Hadamard for the planar chains). "
+             f"Times in ms, and as a multiple of one evaluate call ({baseline_s * 1e6:.1f} us)."]
+
+    def block(title: str, entries: list[dict[str, Any]], key: str) -> None:
+        lines.append("")
+        lines.append(title)
+        lines.append("")
+        rows = []
+        for e in entries:
+            for r in e["results"]:
+                rows.append([e[key] if key != "n" else f"n={e['n']}, m={e['m']}", r["method"], r["status"],
+                             fmt(r["d_eff"]), fmt(r["time_s"] * 1e3, ".1f"), fmt(r["time_s"] / baseline_s, ".0f")])
+        lines.append(md_table([key, "method", "status", "D-eff", "time ms", "x evaluate"], rows))
+
+    block("**Poses m** (paper-6dof):", d["poses"], "m")
+    block("**Links n** (generated planar arms, joints +-170 deg, m = 2n poses):", d["links"], "n")
+    lines.append("")
+    lines.append("**Candidates N** (paper-6dof, k = 12 of N random candidate poses; efficiency against the "
+                 "certified approximate-design bound of the candidate set):")
+    lines.append("")
+    rows = []
+    for e in d["candidates"]:
+        sel = e["select"]
+        srow = (f"{fmt(sel.get('d_eff'))} in {fmt(sel.get('time_s', float('nan')) * 1e3, '.1f')} ms"
+                if sel.get("status") == "ok" else sel.get("message", sel.get("status")))
+        rows.append([e["N"], f"{e['greedy']['d_eff']:.4f}", f"{e['greedy']['time_s'] * 1e3:.1f}",
+                     f"{e['greedy']['time_s'] / baseline_s:.0f}", f"{e['bound_time_s'] * 1e3:.0f}", srow])
+    lines.append(md_table(["N", "greedy D-eff", "greedy ms", "x evaluate", "bound ms", "optdesign.select"], rows))
+    return "\n".join(lines)

@@ -1,0 +1,443 @@
+"""Monte-Carlo calibration: does a plan deliver the precision its covariance promises?
+
+One run of the simulation
+
+1. draws true parameter deviations (Gaussian, one std per parameter kind:
+   1 mm for lengths and 0.1 deg for angles by default),
+2. measures the robot with those deviations at the plan's poses,
+   ``y = model.measure(q, true) + noise`` with Gaussian noise of std
+   ``model.noise_std`` per measured row,
+3. identifies the parameters by nonlinear least squares on the full model
+   (``scipy.optimize.least_squares``, Levenberg-Marquardt, with a central
+   finite-difference Jacobian of ``model.measure`` at the current estimate:
+   ``model.jacobian`` is only valid at the nominal robot),
+4. records the estimation error and the position error the identified model
+   leaves over a sample of the workspace.
+
+Repeating it N times gives the empirical std of each parameter error, which
+:func:`simulate` puts beside the std predicted by the information matrix
+(:func:`optdesign.evaluation.evaluate`), and the empirical RMS positioning
+error after calibration beside the predicted one (the seed paper's rho,
+:func:`optdesign.evaluation.position_error_rms`).
+
+Runs are split into fixed chunks, each with its own seed from
+``numpy.random.SeedSequence(seed).spawn``, so the results depend on ``seed``
+only, not on how many worker processes share the chunks.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._validation import check_int, readonly
+from .errors import InvalidInputError
+from .evaluation import evaluate, position_error_rms
+from .models import KinematicModel
+from .plan import Plan
+
+__all__ = ["SimulationResult", "simulate", "identify", "DEFAULT_DEVIATION_STD", "CHUNK_RUNS"]
+
+#: Default std of the true parameter deviations per parameter kind, SI (1 mm, 0.1 deg).
+DEFAULT_DEVIATION_STD: dict[str, float] = {"length": 1e-3, "angle": math.radians(0.1)}
+
+#: Runs per chunk. Fixed (not derived from the worker count) so results do not depend on n_jobs.
+CHUNK_RUNS = 50
+
+#: Finite-difference step for the Jacobian at the current estimate (m or rad).
+_FD_STEP = 1e-6
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Outcome of a Monte-Carlo calibration simulation. All values in SI units (m, rad).
+
+    Attributes
+    ----------
+    robot : str
+    params, param_kinds : tuple of str
+    runs : int
+        Number of simulated calibrations N.
+    seed : int
+    deviation_std : ndarray (p,)
+        Std of the true parameter deviations drawn in each run.
+    predicted_std : ndarray (p,)
+        Std of each parameter estimate predicted from the information matrix.
+    empirical_std : ndarray (p,)
+        Std over the runs of each estimation error (``ddof=1``).
+    ratio : ndarray (p,)
+        ``empirical_std / predicted_std``; 1 when the linearised covariance is right.
+    bias : ndarray (p,)
+        Mean estimation error over the runs.
+    ratio_se : float
+        Standard error of each ratio when the errors are normal, ``1/sqrt(2(N-1))``.
+    errors : ndarray (N, p)
+        Estimation error of every run (``estimate - true``).
+    workspace_q : ndarray (W, n)
+        The workspace sample the position errors are measured on.
+    rho_predicted : ndarray (W,)
+        Predicted RMS position error after calibration at each workspace pose.
+    rho_empirical : ndarray (W,)
+        Empirical RMS over the runs of ``|measure(q, estimate) - measure(q, true)|``.
+    rho_predicted_max, rho_empirical_max : float
+        Maximum of each map over the workspace sample.
+    rho_predicted_mean, rho_empirical_mean : float
+        RMS of each map over the workspace sample.
+    max_iterations : int
+        Most solver function evaluations any run needed.
+    n_unconverged : int
+        Runs whose least-squares solve stopped without meeting its tolerances.
+    n_jobs : int
+        Worker processes used.
+    elapsed_s : float
+        Wall-clock time of the simulation.
+    """
+
+    robot: str
+    params: tuple[str, ...]
+    param_kinds: tuple[str, ...]
+    runs: int
+    seed: int
+    deviation_std: NDArray[np.float64]
+    predicted_std: NDArray[np.float64]
+    empirical_std: NDArray[np.float64]
+    ratio: NDArray[np.float64]
+    bias: NDArray[np.float64]
+    ratio_se: float
+    errors: NDArray[np.float64]
+    workspace_q: NDArray[np.float64]
+    rho_predicted: NDArray[np.float64]
+    rho_empirical: NDArray[np.float64]
+    rho_predicted_max: float
+    rho_empirical_max: float
+    rho_predicted_mean: float
+    rho_empirical_mean: float
+    max_iterations: int
+    n_unconverged: int
+    n_jobs: int
+    elapsed_s: float
+
+    @property
+    def max_ratio_deviation(self) -> float:
+        """Largest ``|ratio - 1|`` over the parameters."""
+        return float(np.max(np.abs(self.ratio - 1.0)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict, SI units; per-parameter values map parameter name -> value.
+
+        The per-run errors and the workspace maps are left out (they are large);
+        their summaries (max, mean) are included.
+        """
+        def per_param(a: NDArray[np.float64]) -> dict[str, float]:
+            return {n: float(v) for n, v in zip(self.params, a)}
+
+        return {
+            "robot": self.robot,
+            "params": list(self.params),
+            "param_kinds": list(self.param_kinds),
+            "runs": self.runs,
+            "seed": self.seed,
+            "deviation_std": per_param(self.deviation_std),
+            "predicted_std": per_param(self.predicted_std),
+            "empirical_std": per_param(self.empirical_std),
+            "ratio": per_param(self.ratio),
+            "bias": per_param(self.bias),
+            "ratio_se": self.ratio_se,
+            "max_ratio_deviation": self.max_ratio_deviation,
+            "n_workspace": int(self.workspace_q.shape[0]),
+            "rho_predicted_max_m": self.rho_predicted_max,
+            "rho_empirical_max_m": self.rho_empirical_max,
+            "rho_predicted_mean_m": self.rho_predicted_mean,
+            "rho_empirical_mean_m": self.rho_empirical_mean,
+            "max_iterations": self.max_iterations,
+            "n_unconverged": self.n_unconverged,
+            "n_jobs": self.n_jobs,
+            "elapsed_s": self.elapsed_s,
+        }
+
+
+# -- identification -------------------------------------------------------------------------
+def _fd_jacobian(model: KinematicModel, q: NDArray[np.float64], x: NDArray[np.float64],
+                 w: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Weighted Jacobian (m*r, p) of ``measure(q, x)`` at ``x``, by central differences.
+
+    All 2p perturbed parameter vectors are measured in one stacked call when the
+    model broadcasts; otherwise one call per perturbation (still vectorised over poses).
+    """
+    p = x.size
+    h = _FD_STEP
+    cols = np.empty((q.shape[0] * w.size, p))
+    for i in range(p):
+        e = np.zeros(p)
+        e[i] = h
+        d = model.measure(q, x + e) - model.measure(q, x - e)
+        cols[:, i] = (d * w).reshape(-1) / (2 * h)
+    return cols
+
+
+def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float64],
+             x0: NDArray[np.float64] | None = None, xtol: float = 1e-15,
+             max_nfev: int = 200) -> tuple[NDArray[np.float64], int, bool]:
+    """Identify the parameter deviations from measurements by nonlinear least squares.
+
+    Minimises ``sum(((measure(q, x) - y) / noise_std)**2)`` over ``x`` with
+    Levenberg-Marquardt on the full nonlinear model.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    q : array (m, n)
+        Poses, radians.
+    y : array (m, r)
+        Measurements, SI units.
+    x0 : array (p,), optional
+        Starting point; default the nominal robot (zeros).
+    xtol : float
+        Relative step tolerance of the solver.
+    max_nfev : int
+        Most residual evaluations.
+
+    Returns
+    -------
+    x : ndarray (p,)
+        Estimated parameter deviations.
+    nfev : int
+        Residual evaluations used.
+    converged : bool
+        Whether the solver met a tolerance (rather than the evaluation limit).
+    """
+    from scipy.optimize import least_squares
+
+    w = 1.0 / np.asarray(model.noise_std, dtype=float)
+    x0 = np.zeros(model.n_params) if x0 is None else np.asarray(x0, dtype=float)
+
+    def resid(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        return ((model.measure(q, x) - y) * w).reshape(-1)
+
+    def jac(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        return _fd_jacobian(model, q, x, w)
+
+    sol = least_squares(resid, x0, jac=jac, method="lm", xtol=xtol, ftol=1e-15, gtol=1e-15,
+                        max_nfev=max_nfev, x_scale="jac")
+    return sol.x, int(sol.nfev), bool(sol.status > 0)
+
+
+# -- one chunk of runs (module level so worker processes can import it) ----------------------
+def _run_chunk(model: KinematicModel, q: NDArray[np.float64], dev_std: NDArray[np.float64],
+               workspace_q: NDArray[np.float64], n_runs: int,
+               seed_seq: np.random.SeedSequence) -> tuple[NDArray[np.float64], NDArray[np.float64], int, int]:
+    """Simulate ``n_runs`` calibrations; return (errors (n_runs, p), sum of squared position errors (W,),
+    max nfev, unconverged count)."""
+    rng = np.random.default_rng(seed_seq)
+    p = model.n_params
+    noise = np.asarray(model.noise_std, dtype=float)
+    errors = np.empty((n_runs, p))
+    sq = np.zeros(workspace_q.shape[0])
+    worst_nfev, bad = 0, 0
+    for k in range(n_runs):
+        true = rng.standard_normal(p) * dev_std
+        y = model.measure(q, true) + rng.standard_normal((q.shape[0], noise.size)) * noise
+        est, nfev, ok = identify(model, q, y)
+        errors[k] = est - true
+        d = model.measure(workspace_q, est) - model.measure(workspace_q, true)
+        sq += np.einsum("wr,wr->w", d, d)
+        worst_nfev = max(worst_nfev, nfev)
+        bad += not ok
+    return errors, sq, worst_nfev, bad
+
+
+# -- the public entry point --------------------------------------------------------------------
+def _deviation_vector(model: KinematicModel,
+                      deviation_std: Mapping[str, float] | NDArray[np.float64] | None) -> NDArray[np.float64]:
+    where = "simulate"
+    if deviation_std is None:
+        deviation_std = DEFAULT_DEVIATION_STD
+    if isinstance(deviation_std, Mapping):
+        std = dict(DEFAULT_DEVIATION_STD)
+        for kind, v in deviation_std.items():
+            if kind not in DEFAULT_DEVIATION_STD:
+                raise InvalidInputError(f"The 'deviation_std' parameter of {where} has unknown parameter "
+                                        f"kind {kind!r}; use 'length' (m) and 'angle' (rad).")
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not np.isfinite(v) \
+                    or v < 0:
+                raise InvalidInputError(f"The 'deviation_std' parameter of {where} must map each kind to a "
+                                        f"finite number >= 0. Got {kind}={v!r} instead.")
+            std[kind] = float(v)
+        return np.array([std[k] for k in model.param_kinds])
+    arr = np.array(deviation_std, dtype=float).reshape(-1)
+    if arr.size != model.n_params or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise InvalidInputError(f"The 'deviation_std' parameter of {where} must be a mapping kind -> std "
+                                f"or {model.n_params} finite numbers >= 0.")
+    return arr
+
+
+def _default_jobs(n_chunks: int) -> int:
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    return max(1, min(cpus, n_chunks))
+
+
+def simulate(model: KinematicModel, plan: Plan | NDArray[np.float64], runs: int = 1000, seed: int = 0,
+             n_jobs: int | None = None,
+             deviation_std: Mapping[str, float] | NDArray[np.float64] | None = None,
+             workspace: int | NDArray[np.float64] = 2000,
+             progress: Callable[[int, int], None] | None = None) -> SimulationResult:
+    """Simulate ``runs`` calibrations of ``model`` with the poses of ``plan``.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    plan : Plan or array (m, n)
+        Measurement poses, radians; must lie inside the joint limits and
+        identify every parameter.
+    runs : int
+        Number of simulated calibrations N (>= 2).
+    seed : int
+        Seed of every random draw; same seed, same result, whatever ``n_jobs``.
+    n_jobs : int, optional
+        Worker processes (default: one per available CPU, at most one per chunk of
+        :data:`CHUNK_RUNS` runs); 1 runs everything in this process.
+    deviation_std : mapping or array, optional
+        Std of the true parameter deviations: ``{"length": m, "angle": rad}``
+        (missing kinds keep :data:`DEFAULT_DEVIATION_STD`: 1 mm, 0.1 deg) or one
+        value per parameter.
+    workspace : int or array (W, n)
+        Workspace poses where the position error after calibration is measured,
+        or how many to draw uniformly inside the joint limits (seeded by ``seed``).
+    progress : callable, optional
+        Called as ``progress(runs_done, runs)`` after each chunk.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    PlanError
+        The plan has the wrong shape or leaves the joint limits.
+    NotIdentifiableError
+        The plan cannot identify every parameter (too few poses, singular information).
+    InvalidInputError
+        A bad ``runs``, ``seed``, ``n_jobs``, ``deviation_std`` or ``workspace``.
+    """
+    where = "simulate"
+    runs = check_int(runs, "runs", where, minimum=2)
+    seed = check_int(seed, "seed", where, minimum=0)
+    if n_jobs is not None:
+        n_jobs = check_int(n_jobs, "n_jobs", where, minimum=1)
+    ev = evaluate(model, plan)  # checks limits, shape and identifiability
+    q = ev.q
+    dev = _deviation_vector(model, deviation_std)
+
+    root = np.random.SeedSequence(seed)
+    ws_seq, chunk_root = root.spawn(2)
+    if isinstance(workspace, (int, np.integer)) and not isinstance(workspace, bool):
+        n_ws = check_int(workspace, "workspace", where, minimum=1)
+        wq = model.random_poses(n_ws, np.random.default_rng(ws_seq))
+    else:
+        wq = model.check_plan(workspace, "simulate (workspace)", tol=np.inf)
+
+    from .criteria import covariance, information_matrix
+
+    cov = covariance(information_matrix(model.weighted_jacobian(q)), model.param_names)
+    rho_pred = position_error_rms(model, cov, wq)
+
+    sizes = [CHUNK_RUNS] * (runs // CHUNK_RUNS) + ([runs % CHUNK_RUNS] if runs % CHUNK_RUNS else [])
+    seqs = chunk_root.spawn(len(sizes))
+    jobs = _default_jobs(len(sizes)) if n_jobs is None else min(n_jobs, len(sizes))
+
+    t0 = time.perf_counter()
+    outs: list[Any] = [None] * len(sizes)
+    done = 0
+    if jobs == 1:
+        for i, (size, s) in enumerate(zip(sizes, seqs)):
+            outs[i] = _run_chunk(model, q, dev, wq, size, s)
+            done += size
+            if progress:
+                progress(done, runs)
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futs = [pool.submit(_run_chunk, model, q, dev, wq, size, s) for size, s in zip(sizes, seqs)]
+            for i, f in enumerate(futs):
+                outs[i] = f.result()
+                done += sizes[i]
+                if progress:
+                    progress(done, runs)
+    elapsed = time.perf_counter() - t0
+
+    errors = np.concatenate([o[0] for o in outs], axis=0)
+    sq = np.zeros(wq.shape[0])
+    for o in outs:  # fixed chunk order: the sum does not depend on the worker count
+        sq += o[1]
+    rho_emp = np.sqrt(sq / runs)
+    emp = errors.std(axis=0, ddof=1)
+    pred = np.asarray(ev.std, dtype=float)
+    return SimulationResult(
+        robot=model.name,
+        params=model.param_names,
+        param_kinds=model.param_kinds,
+        runs=runs,
+        seed=seed,
+        deviation_std=readonly(dev),
+        predicted_std=readonly(pred),
+        empirical_std=readonly(emp),
+        ratio=readonly(emp / pred),
+        bias=readonly(errors.mean(axis=0)),
+        ratio_se=float(1.0 / math.sqrt(2.0 * (runs - 1))),
+        errors=readonly(errors),
+        workspace_q=readonly(wq),
+        rho_predicted=readonly(rho_pred),
+        rho_empirical=readonly(rho_emp),
+        rho_predicted_max=float(rho_pred.max()),
+        rho_empirical_max=float(rho_emp.max()),
+        rho_predicted_mean=float(np.sqrt(np.mean(rho_pred ** 2))),
+        rho_empirical_mean=float(np.sqrt(np.mean(rho_emp ** 2))),
+        max_iterations=max(o[2] for o in outs),
+        n_unconverged=sum(o[3] for o in outs),
+        n_jobs=jobs,
+        elapsed_s=elapsed,
+    )
+
+
+def format_simulation(res: SimulationResult, title: str | None = None) -> str:
+    """A readable table: predicted vs empirical std (mm, mdeg), their ratio, and rho."""
+    from .evaluation import format_std
+
+    lines = [title or f"Monte-Carlo calibration of {res.robot!r}: {res.runs} runs, seed {res.seed}", ""]
+    w = max(len(n) for n in res.params)
+    lines.append(f"  {'parameter':<{w}}  {'predicted':>10}  {'empirical':>10}  {'ratio':>6}  unit")
+    for name, kind, sp, se, r in zip(res.params, res.param_kinds, res.predicted_std,
+                                     res.empirical_std, res.ratio):
+        a, unit = format_std(float(sp), kind)
+        b, _ = format_std(float(se), kind)
+        lines.append(f"  {name:<{w}}  {a:>10}  {b:>10}  {r:6.3f}  {unit}")
+    lines.append("")
+    lines.append(f"  ratio: empirical/predicted std; its standard error for normal errors is "
+                 f"{res.ratio_se:.3f} (1/sqrt(2(N-1)))")
+    lines.append(f"  max |ratio - 1|:   {res.max_ratio_deviation:.3f}")
+    n_ws = res.workspace_q.shape[0]
+    lines.append(f"  position error after calibration over {n_ws} workspace poses (rho, RMS):")
+    lines.append(f"    predicted  max {res.rho_predicted_max * 1e3:.4f} mm   mean {res.rho_predicted_mean * 1e3:.4f} mm")
+    lines.append(f"    empirical  max {res.rho_empirical_max * 1e3:.4f} mm   mean {res.rho_empirical_mean * 1e3:.4f} mm")
+    if res.n_unconverged:
+        lines.append(f"  warning: {res.n_unconverged} run(s) stopped before the solver's tolerances")
+    lines.append(f"  time: {res.elapsed_s:.2f} s on {res.n_jobs} process(es)")
+    return "\n".join(lines)
+
+
+def stderr_progress(done: int, total: int) -> None:
+    """Progress line on stderr (used by the CLI when stderr is a terminal)."""
+    sys.stderr.write(f"\r  simulated {done}/{total} calibrations")
+    if done >= total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()

@@ -1,0 +1,38 @@
+"""``optdesign simulate`` in-process: JSON keys and one bad input."""
+
+import json
+
+import numpy as np
+
+from optdesign.cli import main
+
+
+def test_json_output_keys(capsys):
+    code = main(["simulate", "--example", "paper-6dof", "--plan", "paper-6dof-eq10", "--runs", "20",
+                 "--seed", "1", "--jobs", "1", "--workspace", "20", "--json"])
+    out = capsys.readouterr()
+    assert code == 0
+    d = json.loads(out.out)
+    for key in ("robot", "params", "runs", "seed", "predicted_std", "empirical_std", "ratio", "bias",
+                "rho_predicted_max_m", "rho_empirical_max_m", "n_jobs"):
+        assert key in d
+    assert d["runs"] == 20 and d["robot"] == "paper-6dof"
+    # predicted std is Table 1's 0.029 mm for every link length
+    assert np.allclose([d["predicted_std"][f"dl_{i}"] for i in range(1, 7)], 2.8868e-5, rtol=1e-3)
+
+
+def test_table_output_in_mm_and_mdeg(capsys):
+    code = main(["simulate", "--example", "paper-6dof", "--plan", "paper-6dof-eq10", "--runs", "10",
+                 "--jobs", "1", "--workspace", "10"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "mdeg" in out and "mm" in out and "4.13" in out
+
+
+def test_plan_outside_limits_exits_2(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("q1,q2\n0.0,0.0\n0.0,3.14\n0.0,9.0\n")  # 9 rad is outside [-180, 180] deg
+    code = main(["simulate", "--example", "paper-2dof", "--plan", str(bad), "--runs", "10", "--jobs", "1"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "outside the joint limits" in err and len(err.strip().splitlines()) == 1
