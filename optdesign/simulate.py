@@ -169,8 +169,8 @@ def _fd_jacobian(model: KinematicModel, q: NDArray[np.float64], x: NDArray[np.fl
                  w: NDArray[np.float64]) -> NDArray[np.float64]:
     """Weighted Jacobian (m*r, p) of ``measure(q, x)`` at ``x``, by central differences.
 
-    All 2p perturbed parameter vectors are measured in one stacked call when the
-    model broadcasts; otherwise one call per perturbation (still vectorised over poses).
+    One pair of ``measure`` calls per parameter, each vectorised over the poses;
+    the protocol's ``jacobian`` cannot serve here, it holds at the nominal robot only.
     """
     p = x.size
     h = _FD_STEP

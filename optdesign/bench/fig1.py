@@ -35,7 +35,7 @@ def run(ctx: Context) -> dict[str, Any]:
 
     model = load_example("paper-2dof")
     q2 = np.linspace(-np.pi, np.pi, 3601)
-    optimal = np.array([[0.0, 0.0], [0.0, np.pi]])
+    optimal = np.array([[0.0, 0.0], [np.pi / 2, np.pi]])  # q1 is free; 90 deg apart to show both
     worst_opt = float(rho_of_q2(model, optimal, q2).max())
     # The paper does not print its Set #1: find the elbow spread of our poor family that gives 2.29 mm.
     deltas = np.radians(np.linspace(1.0, 90.0, 891))
@@ -94,8 +94,7 @@ def _plots(ctx: Context, model: Any, plans: dict[str, NDArray[np.float64]]) -> l
             x1, y1 = np.cos(pose[0]), np.sin(pose[0])
             x2, y2 = x1 + np.cos(pose[0] + pose[1]), y1 + np.sin(pose[0] + pose[1])
             ax.plot([0, x1, x2], [0, y1, y2], "w-o", ms=3, lw=1.5)
-        ax.set_title(f"{name} plan: worst rho = {np.nanmax(Z):.3g} mm "
-                     f"(paper {PAPER_WORST_MM[name]} mm)")
+        ax.set_title(f"{name} plan\nworst rho = {np.nanmax(Z):.3g} mm (paper {PAPER_WORST_MM[name]} mm)")
         ax.set_xlabel("x, m")
         ax.set_ylabel("y, m")
         ax.set_aspect("equal")
@@ -132,9 +131,11 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
         "",
         f"The optimal plan (two poses whose elbow angles differ by pi, eq. 5) gives rho = "
         f"2 sigma / sqrt(2) = {d['optimal_closed_form_mm']:.4f} mm at every pose; ours: "
-        f"{d['worst_mm']['optimal']:.4f} mm. The paper does not print its Set #1; in the family "
-        f"'two poses, first joints 90 deg apart, elbows delta apart' the worst case reaches the paper's "
-        f"2.29 mm at delta = {d['poor_delta_deg']:.1f} deg (worst case vs delta: {curve}). "
+        f"{d['worst_mm']['optimal']:.4f} mm. The paper does not print its Set #1. For two poses the "
+        "worst case depends only on the difference delta of their elbow angles (not on the first joints, "
+        "nor on the common elbow angle: checked numerically), and it reaches the paper's 2.29 mm at "
+        f"delta = {d['poor_delta_deg']:.1f} deg (worst case vs delta: {curve}); so Set #1 was most likely "
+        "two poses whose elbows differ by 10 deg. "
         "rho depends on q2 only (q1 rotates the error vector without changing its length), so the "
         "Cartesian map is radial; each point has two elbow solutions and the map shows the worse.",
         "",

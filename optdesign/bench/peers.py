@@ -19,9 +19,10 @@ TITLE = "Peers: FIGAROH (SOCP relaxation + weight threshold) and plain greedy vs
 def figaroh_weights(blocks: np.ndarray) -> tuple[np.ndarray | None, float, str]:
     """FIGAROH's D-optimal relaxation (its SOCPOptimizer: picos + CVXOPT) on our candidate blocks.
 
-    Returns (weights or None, solve time, message). The blocks are scaled by
-    their largest entry first: det^(1/p) is scale-invariant up to a constant,
-    and CVXOPT behaves better on O(1) numbers.
+    Returns (weights or None, solve time, message). Pass the blocks in the
+    units FIGAROH's own regressor has (the unweighted Jacobian, SI): the
+    optimum does not depend on a common scale, but CVXOPT's tolerances, and so
+    how many weights end above FIGAROH's threshold, do.
     """
     try:
         with warnings.catch_warnings(), redirect_stderr(io.StringIO()), redirect_stdout(io.StringIO()):
@@ -30,7 +31,7 @@ def figaroh_weights(blocks: np.ndarray) -> tuple[np.ndarray | None, float, str]:
     except Exception as e:  # noqa: BLE001
         return None, 0.0, f"figaroh not importable here: {type(e).__name__}: {e}"
     N = blocks.shape[0]
-    b = blocks / np.abs(blocks).max()
+    b = blocks
     X = {i: b[i].T @ b[i] for i in range(N)}
     t0 = time.perf_counter()
     try:
@@ -51,7 +52,8 @@ def run(ctx: Context) -> dict[str, Any]:
     blocks = model.weighted_jacobian(model.random_poses(N, np.random.default_rng(ctx.seed + 99)))
     p = model.n_params
     ctx.log(f"  peers: FIGAROH SOCP on {N} candidates of {arm}")
-    w, t_fig, msg = figaroh_weights(blocks)
+    # FIGAROH forms X_i from the unweighted regressor (SI units); equal noise makes this a common scale.
+    w, t_fig, msg = figaroh_weights(blocks * float(np.min(model.noise_std)))
     thr = None
     if w is not None:
         # FIGAROH's own rule: keep every candidate whose weight exceeds eps_opt = 1e-5.
@@ -95,8 +97,11 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
         lines.append(f"**FIGAROH** (figaroh 1.0.2, `SOCPOptimizer`: max det(sum w_i X_i)^(1/p), sum w <= 1, "
                      f"picos + CVXOPT; one solve for all k) took {d['figaroh_time_s'] * 1e3:.0f} ms = "
                      f"{d['figaroh_time_s'] / baseline_s:.0f} x evaluate. Its own weight threshold "
-                     f"(w > 1e-5) keeps {t['count']} candidates, D-eff {t['d_eff']:.4f} for that count; it does "
-                     "not let the user choose k, so for each k we also take its top-k weights.")
+                     f"(w > 1e-5) keeps {t['count']} of the {d['N']} candidates, D-eff {t['d_eff']:.4f} for that "
+                     "count: CVXOPT's interior point leaves many small positive weights, so the count depends "
+                     "on the solver's tolerance and on the units of the blocks (in trials it kept 30 of 1000 on "
+                     "one candidate set and all 1000 on another). The rule does not let the user choose k, "
+                     "so for each k we also take FIGAROH's top-k weights.")
     lines.append("")
     rows = []
     for r in d["rows"]:

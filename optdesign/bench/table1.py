@@ -104,7 +104,6 @@ def run(ctx: Context) -> dict[str, Any]:
     draws = 200 if ctx.quick else 1000
     n_ws = 500 if ctx.quick else 2000
     ws = model.random_poses(n_ws, np.random.default_rng(ctx.seed + 7))
-    t0 = time.perf_counter()
     ev = evaluate(model, plan)
     cols: dict[str, Any] = {"proposed": _column(model, ev.std)}
     from ..evaluation import position_error_rms
@@ -114,15 +113,18 @@ def run(ctx: Context) -> dict[str, Any]:
     info: dict[str, Any] = {}
     for kind, seed in (("regular", ctx.seed + 1), ("random", ctx.seed + 2)):
         ctx.log(f"  table1: {draws} {kind} draws (seed {seed})")
+        t0 = time.perf_counter()
         d = draw_columns(model, kind, draws, seed, workspace=ws)
+        d["time_per_draw_s"] = (time.perf_counter() - t0) / draws
         cols[kind] = _column(model, d["mean_std"])
         cols[kind]["rms_max_mm"] = d["rms_max_mean"] * 1e3
         cols[kind]["median"] = _column(model, d["median_std"])
-        info[kind] = {k: d[k] for k in ("draws", "seed", "singular", "used")}
-    t_draws = time.perf_counter() - t0
+        info[kind] = {k: d[k] for k in ("draws", "seed", "singular", "used", "time_per_draw_s")}
 
     # Monte-Carlo check of the proposed plan's predicted std (issue target: N >= 1000 within 5%).
-    runs = 300 if ctx.quick else 1000
+    # N = 3000 in the full run: one ratio's standard error is 1.3%, so 5% is ~3.9 standard errors and
+    # all 12 ratios pass by chance alone with probability ~0.999 (at N = 1000 it would be ~0.75).
+    runs = 300 if ctx.quick else 3000
     ctx.log(f"  table1: Monte-Carlo calibration of the proposed plan, {runs} runs")
     sim = simulate(model, plan, runs=runs, seed=ctx.seed, workspace=n_ws)
     mc = {"runs": runs, "seed": ctx.seed, "ratio": sim.ratio.tolist(), "max_dev": sim.max_ratio_deviation,
@@ -131,10 +133,19 @@ def run(ctx: Context) -> dict[str, Any]:
           "rho_emp_max_mm": sim.rho_empirical_max * 1e3, "rho_emp_mean_mm": sim.rho_empirical_mean * 1e3,
           "empirical_std": _column(model, np.asarray(sim.empirical_std))}
     return {"name": NAME, "columns": cols, "paper": PAPER, "draws": info, "workspace_poses": n_ws,
-            "time_draws_s": t_draws, "monte_carlo": mc,
+            "monte_carlo": mc,
             "paper_rule_check": {k: lever_arm_bound(model, np.concatenate(
                 [np.array(v["dL_mm"]) * 1e-3, np.radians(np.array(v["dq_mdeg"]) * 1e-3)])) * 1e3
                 for k, v in PAPER.items()}}
+
+
+def _mc_verdict(mc: dict[str, Any]) -> str:
+    if mc["runs"] >= 1000:
+        ok = mc["max_dev"] <= mc["target"]
+        return f"issue target: N >= 1000 within {mc['target'] * 100:.0f}%: {'PASS' if ok else 'FAIL'}"
+    lim = 3.5 * mc["ratio_se"]
+    return (f"quick run, N < 1000: the 5% target does not apply; within 3.5 standard errors "
+            f"({lim * 100:.1f}%): {'PASS' if mc['max_dev'] <= lim else 'FAIL'}")
 
 
 def _pct(ours: float, paper: float) -> str:
@@ -173,7 +184,11 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
         f"(5^6 = 15625 points, `linspace(lower, upper, 5)`), seed {dr['regular']['seed']}; "
         f"{dr['regular']['singular']} singular draw(s) discarded. Random plan: {dr['random']['draws']} draws of "
         f"12 uniform poses within the limits, seed {dr['random']['seed']}; {dr['random']['singular']} singular "
-        "draw(s) discarded. The std per parameter is averaged over the draws (as in the paper).",
+        "draw(s) discarded. The std per parameter is averaged over the draws (as in the paper). "
+        f"One draw (plan, information matrix, covariance, rho over {d['workspace_poses']} workspace poses) "
+        f"takes {dr['random']['time_per_draw_s'] * 1e3:.2f} ms = "
+        f"{dr['random']['time_per_draw_s'] / baseline_s:.1f} x one evaluate call (random), "
+        f"{dr['regular']['time_per_draw_s'] * 1e3:.2f} ms (regular).",
         "",
         md_table(hdr, rows),
         "",
@@ -200,8 +215,7 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
         f"**Monte-Carlo check of the proposed plan** ({mc['runs']} simulated calibrations, seed {mc['seed']}, "
         f"nonlinear least squares on eq. 1, true deviations 1 mm / 0.1 deg): empirical/predicted std "
         f"ratios {', '.join(f'{r:.3f}' for r in mc['ratio'])}; max |ratio - 1| = {mc['max_dev']:.3f} "
-        f"(target {mc['target']:.2f}; standard error of one ratio {mc['ratio_se']:.3f}; "
-        f"{'PASS' if mc['max_dev'] <= mc['target'] else 'FAIL'}). "
+        f"(standard error of one ratio {mc['ratio_se']:.3f}; {_mc_verdict(mc)}). "
         f"RMS position error after calibration: predicted {mc['rho_pred_max_mm']:.4f} mm everywhere, "
         f"empirical mean {mc['rho_emp_mean_mm']:.4f} mm, max over the sample {mc['rho_emp_max_mm']:.4f} mm "
         f"(the max of {d['workspace_poses']} noisy RMS estimates). Time {mc['time_s']:.2f} s on "
