@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import platform
 import sys
 import time
@@ -70,6 +71,10 @@ def run_suite(quick: bool = False, only: Sequence[str] | None = None, out_dir: P
         data["baseline_s"] = ctx.baseline_s
         data["seed"] = seed
         data["generated"] = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
+        # Timings of a loaded machine are not comparable in absolute terms: record the load beside them.
+        data["load_avg_1min"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+        data["cpus"] = os.cpu_count()
+        data["blas_threads"] = os.environ.get("OPENBLAS_NUM_THREADS", "default")
         (ctx.results_dir / f"{name}.json").write_text(json.dumps(jsonable(data), indent=1) + "\n")
         ctx.log(f"[{name}] done in {data['elapsed_s']:.1f} s")
         done[name] = data
@@ -95,7 +100,9 @@ def write_report(out_dir: Path) -> Path:
         parts += ["", f"## {mod.TITLE}", "",
                   f"_{'quick' if d.get('quick') else 'full'} run, {d.get('generated', '?')}, "
                   f"{d.get('elapsed_s', 0):.1f} s; baseline one evaluate call = "
-                  f"{d['baseline_s'] * 1e6:.1f} us; seed {d.get('seed', 0)}._", "",
+                  f"{d['baseline_s'] * 1e6:.1f} us; seed {d.get('seed', 0)}; load average "
+                  f"{d.get('load_avg_1min') or float('nan'):.1f} on {d.get('cpus', '?')} CPUs; BLAS threads "
+                  f"{d.get('blas_threads', '?')}._", "",
                   mod.markdown(d, d["baseline_s"])]
     report = out_dir / "REPORT.md"
     report.write_text("\n".join(parts) + "\n")

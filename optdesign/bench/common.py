@@ -301,3 +301,43 @@ def try_select(blocks: NDArray[np.float64], k: int, criterion: str = "D") -> dic
             break
     return {"status": "ok", "time_s": t, "log_det": logdet_of(blocks, idx), "n": int(idx.size),
             "bound": None if bound is None else float(bound)}
+
+
+def score_results(model: KinematicModel, m: int, results: list[dict[str, Any]]) -> C.Bounds | None:
+    """Fill ``d_eff``/``a_eff`` of every result against the tightest bound for *its own* pose count.
+
+    A method that returns more or fewer poses than asked is scored against the
+    bound for the count it returned (a 16-pose plan is not compared with a
+    12-pose bound) and flagged ``pose_count_mismatch``; a plan outside the
+    joint limits is flagged ``outside_limits`` and scored 0.
+    Returns the bound for m poses.
+    """
+    from ..errors import PlanError
+
+    same = [r for r in results if r.get("n_poses", m) == m]
+    bounds_m = tightest_bounds(model, m, same)
+    for r in results:
+        count = r.get("n_poses", m)
+        b = bounds_m if count == m else tightest_bounds(model, count, [r])
+        r["pose_count_mismatch"] = count != m
+        r["d_eff"], r["a_eff"] = efficiencies(r, b, model.n_params)
+        q = r.get("q")
+        r["outside_limits"] = False
+        if q is not None:
+            try:
+                model.check_plan(q, "benchmark", tol=1e-7)
+            except PlanError:
+                r["outside_limits"] = True
+                r["d_eff"], r["a_eff"] = 0.0, 0.0
+        r.pop("q", None)
+    return bounds_m
+
+
+def label(r: dict[str, Any], m: int) -> str:
+    """Method name with flags for a wrong pose count or a plan outside the limits."""
+    s = r["method"]
+    if r.get("pose_count_mismatch"):
+        s += f" [{r.get('n_poses')} poses, not {m}]"
+    if r.get("outside_limits"):
+        s += " [OUTSIDE LIMITS]"
+    return s

@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 
 from ..models import PlanarModel
-from .common import (Context, available_suite_methods, best_of, efficiencies, fmt, md_table,
-                     missing_methods, random_plan, regular_plan, run_method, tightest_bounds)
+from .common import (Context, available_suite_methods, best_of, fmt, label, md_table, missing_methods,
+                     random_plan, regular_plan, run_method, score_results)
 
 NAME = "ladder"
 TITLE = "Pattern-only vs numerically optimised plans as the joint limits tighten (paper-6dof, 12 poses)"
@@ -53,21 +53,16 @@ def run(ctx: Context) -> dict[str, Any]:
                 r = run_method(model, m, meth, crit, seed=ctx.seed)
                 if meth == "pattern" and r["status"] == "rule2":
                     r["method"] = "pattern (Rule-2 plan)"
-                if r.get("n_poses") not in (None, m):
-                    r["message"] = f"{r.get('message', '')} [returned {r['n_poses']} poses]"
                 res.append(r)
             rng = np.random.default_rng(ctx.seed + 11)
             for name, gen in ((f"best of {draws} random", random_plan), (f"best of {draws} regular", regular_plan)):
                 b = best_of(model, m, draws, gen, crit, rng)
                 b["method"] = name
                 res.append(b)
-            bounds = tightest_bounds(model, m, res)
-            p = model.n_params
-            for r in res:
-                r["d_eff"], r["a_eff"] = efficiencies(r, bounds, p)
-                r.pop("q", None)
+            bounds = score_results(model, m, res)
             key = "d_eff" if crit == "D" else "a_eff"
-            ok = [r for r in res if r[key] is not None and r["status"] not in ("error", "solver_error")]
+            ok = [r for r in res if r[key] is not None and r["status"] not in ("error", "solver_error")
+                  and not r["pose_count_mismatch"] and not r["outside_limits"]]
             ok.sort(key=lambda r: -r[key])
             winner = ok[0] if ok else None
             margin = (winner[key] - ok[1][key]) if len(ok) > 1 else None
@@ -86,8 +81,11 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
                      "Re-run `python benchmarks/run.py --only ladder` after merging them.")
         lines.append("")
     lines.append("Efficiency against the tightest certified bound of the case (Hadamard for the planar "
-                 "chain, or a method's own certified bound when tighter). Time in ms and as a multiple of "
-                 f"one evaluate call ({baseline_s * 1e6:.1f} us).")
+                 "chain, or a method's own certified bound when tighter); under Rule 2 no plan reaches "
+                 "Hadamard's bound, so there the figures are lower bounds on the true efficiency. A plan "
+                 "with another pose count than asked is scored against the bound for its own count and "
+                 "does not compete for the win. Time in ms and as a multiple of one evaluate call "
+                 f"({baseline_s * 1e6:.1f} us).")
     for row in d["cases"]:
         key = "d_eff" if row["criterion"] == "D" else "a_eff"
         lines.append("")
@@ -98,7 +96,7 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
         lines.append("")
         tab = []
         for r in row["results"]:
-            tab.append([r["method"], r["status"], fmt(r["d_eff"]), fmt(r["a_eff"]),
+            tab.append([label(r, d["poses"]), r["status"], fmt(r["d_eff"]), fmt(r["a_eff"]),
                         fmt(r["time_s"] * 1e3, ".1f"), fmt(r["time_s"] / baseline_s, ".0f")])
         lines.append(md_table(["method", "status", "D-eff", "A-eff", "time ms", "x evaluate"], tab))
         if row["winner"]:

@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 
 from ..models import PlanarModel
-from .common import (Context, available_suite_methods, best_of, d_bound, efficiencies, fmt, greedy_select,
-                     logdet_of, md_table, random_plan, run_method, tightest_bounds, try_select)
+from .common import (Context, available_suite_methods, best_of, d_bound, fmt, greedy_select, label, logdet_of,
+                     md_table, random_plan, run_method, score_results, try_select)
 
 NAME = "scaling"
 TITLE = "Scaling: poses m, links n, candidates N"
@@ -27,10 +27,7 @@ def _methods_on(ctx: Context, model: Any, m: int, draws: int) -> list[dict[str, 
     b = best_of(model, m, draws, random_plan, "D", np.random.default_rng(ctx.seed + 5))
     b["method"] = f"best of {draws} random"
     res.append(b)
-    bounds = tightest_bounds(model, m, res)
-    for r in res:
-        r["d_eff"], r["a_eff"] = efficiencies(r, bounds, model.n_params)
-        r.pop("q", None)
+    score_results(model, m, res)
     return res
 
 
@@ -79,7 +76,7 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
         rows = []
         for e in entries:
             for r in e["results"]:
-                rows.append([e[key] if key != "n" else f"n={e['n']}, m={e['m']}", r["method"], r["status"],
+                rows.append([e[key] if key != "n" else f"n={e['n']}, m={e['m']}", label(r, e.get("m", e[key])), r["status"],
                              fmt(r["d_eff"]), fmt(r["time_s"] * 1e3, ".1f"), fmt(r["time_s"] / baseline_s, ".0f")])
         lines.append(md_table([key, "method", "status", "D-eff", "time ms", "x evaluate"], rows))
 

@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from .common import (Context, available_suite_methods, best_of, efficiencies, fmt, md_table, random_plan,
-                     run_method, tightest_bounds)
+from .common import (Context, available_suite_methods, best_of, fmt, label, md_table, random_plan, run_method,
+                     score_results)
 
 NAME = "spatial"
 TITLE = "Spatial arms: efficiency and time for 12, 20, 30 poses"
@@ -30,19 +30,17 @@ def run(ctx: Context) -> dict[str, Any]:
         except Exception as e:  # noqa: BLE001
             out["skipped"].append(f"{name}: cannot load ({type(e).__name__}: {e})")
             continue
-        for m in ((12, 30) if ctx.quick else (12, 20, 30)):
+        for m in ((12,) if ctx.quick else (12, 20, 30)):
             ctx.log(f"  spatial: {name}, m = {m}")
             res = [run_method(model, m, meth, "D", seed=ctx.seed) for meth in methods]
             b = best_of(model, m, draws, random_plan, "D", np.random.default_rng(ctx.seed + m))
             b["method"] = f"best of {draws} random"
             res.append(b)
-            bounds = tightest_bounds(model, m, res)
-            best_ld = max(r["log_det"] for r in res)
+            best_ld = max(r["log_det"] for r in res if r.get("n_poses", m) == m)
             for r in res:
-                r["d_eff"], r["a_eff"] = efficiencies(r, bounds, model.n_params)
                 r["d_rel_best"] = float(np.exp((r["log_det"] - best_ld) / model.n_params)) \
                     if np.isfinite(r["log_det"]) else 0.0
-                r.pop("q", None)
+            bounds = score_results(model, m, res)
             out["robots"].append({"robot": name, "m": m, "p": model.n_params,
                                   "bound_source": None if bounds is None else bounds.source, "results": res})
     return out
@@ -57,7 +55,7 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
     rows = []
     for e in d["robots"]:
         for r in e["results"]:
-            rows.append([e["robot"], e["m"], r["method"], r["status"], fmt(r["d_eff"]), fmt(r["d_rel_best"]),
+            rows.append([e["robot"], e["m"], label(r, e["m"]), r["status"], fmt(r["d_eff"]), fmt(r["d_rel_best"]),
                          fmt(r["time_s"] * 1e3, ".1f"), fmt(r["time_s"] / baseline_s, ".0f")])
     if rows:
         lines.append("")
