@@ -184,7 +184,7 @@ def _fd_jacobian(model: KinematicModel, q: NDArray[np.float64], x: NDArray[np.fl
 
 
 def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float64],
-             x0: NDArray[np.float64] | None = None, xtol: float = 1e-15,
+             x0: NDArray[np.float64] | None = None, xtol: float = 1e-12,
              max_nfev: int = 200) -> tuple[NDArray[np.float64], int, bool]:
     """Identify the parameter deviations from measurements by nonlinear least squares.
 
@@ -225,7 +225,9 @@ def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float6
     def jac(x: NDArray[np.float64]) -> NDArray[np.float64]:
         return _fd_jacobian(model, q, x, w)
 
-    sol = least_squares(resid, x0, jac=jac, method="lm", xtol=xtol, ftol=1e-15, gtol=1e-15,
+    # xtol 1e-12: a relative step of 1e-12 is far below any noise level, and tighter tolerances only
+    # add Jacobian evaluations (2p measure calls each) without moving the estimate.
+    sol = least_squares(resid, x0, jac=jac, method="lm", xtol=xtol, ftol=1e-12, gtol=1e-12,
                         max_nfev=max_nfev, x_scale="jac")
     return sol.x, int(sol.nfev), bool(sol.status > 0)
 
