@@ -66,15 +66,19 @@ def run(ctx: Context) -> dict[str, Any]:
         t0 = time.perf_counter()
         g = greedy_select(blocks, k)
         tg = time.perf_counter() - t0
-        row: dict[str, Any] = {"k": k, "bound": ub,
-                               "greedy": {"time_s": tg, "d_eff": float(np.exp((logdet_of(blocks, g) - ub) / p))}}
+        row: dict[str, Any] = {"k": k, "greedy": {"time_s": tg, "log_det": logdet_of(blocks, g)}}
         if w is not None:
-            top = np.argsort(-w)[:k]
-            row["figaroh_topk"] = {"time_s": t_fig, "d_eff": float(np.exp((logdet_of(blocks, top) - ub) / p))}
+            row["figaroh_topk"] = {"time_s": t_fig, "log_det": logdet_of(blocks, np.argsort(-w)[:k])}
         sel = try_select(blocks, k)
-        if sel.get("status") == "ok":
-            sel["d_eff"] = float(np.exp((sel["log_det"] - ub) / p))
         row["optdesign"] = sel
+        # The tightest certified bound: ours (Atwood) or optdesign's own relaxation certificate.
+        if sel.get("status") == "ok" and sel.get("bound") is not None:
+            ub = min(ub, sel["bound"])
+        row["bound"] = ub
+        for key in ("greedy", "figaroh_topk", "optdesign"):
+            e = row.get(key)
+            if e is not None and e.get("log_det") is not None:
+                e["d_eff"] = float(np.exp((e["log_det"] - ub) / p))
         rows.append(row)
     if thr is not None:
         ubt = d_bound(blocks, thr["count"], iters=150 if ctx.quick else 400)

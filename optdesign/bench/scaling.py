@@ -55,6 +55,8 @@ def run(ctx: Context) -> dict[str, Any]:
         ub = d_bound(blocks, k, iters=100 if ctx.quick else 300)
         tb = time.perf_counter() - t0
         sel = try_select(blocks, k)
+        if sel.get("status") == "ok" and sel.get("bound") is not None:
+            ub = min(ub, sel["bound"])  # optdesign's own certificate when tighter
         p = base.n_params
         row = {"N": N, "k": k, "bound": ub, "bound_time_s": tb,
                "greedy": {"time_s": tg, "d_eff": float(np.exp((logdet_of(blocks, g) - ub) / p))},
