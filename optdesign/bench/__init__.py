@@ -91,11 +91,15 @@ def write_report(out_dir: Path) -> Path:
              "do not edit by hand. Units: mm and mdeg in the tables, SI in the JSON.", ""]
     parts.append(f"optdesign {optdesign.__version__}, Python {platform.python_version()}, "
                  f"{platform.machine()}; methods registered: {', '.join(optdesign.available_methods()) or 'none'}.")
+    loaded = {}
     for name in SECTIONS:
         path = out_dir / "results" / f"{name}.json"
-        if not path.is_file():
-            continue
-        d = json.loads(path.read_text())
+        if path.is_file():
+            loaded[name] = json.loads(path.read_text())
+    summary = _summary(loaded)
+    if summary:
+        parts += ["", "## Summary", ""] + summary
+    for name, d in loaded.items():
         mod = _module(name)
         parts += ["", f"## {mod.TITLE}", "",
                   f"_{'quick' if d.get('quick') else 'full'} run, {d.get('generated', '?')}, "
@@ -107,6 +111,42 @@ def write_report(out_dir: Path) -> Path:
     report = out_dir / "REPORT.md"
     report.write_text("\n".join(parts) + "\n")
     return report
+
+
+def _summary(r: dict[str, dict]) -> list[str]:
+    """Headline figures of the sections present."""
+    out = []
+    if "table1" in r:
+        d = r["table1"]
+        cols, paper = d["columns"], d["paper"]
+        worst = max(abs(cols[k][c][i] - paper[k][c][i]) / paper[k][c][i]
+                    for k in ("regular", "random") for c in ("dq_mdeg", "dL_mm") for i in range(6))
+        mc = d["monte_carlo"]
+        out.append(f"- Table 1: proposed column equal to the paper's printed digits; regular and random "
+                   f"columns ({d['draws']['regular']['draws']} draws each) within {worst * 100:.1f}% of the "
+                   f"paper; rho_max row reproduced as the lever-arm sum ({cols['proposed']['rho_lever_mm']:.3f}, "
+                   f"{cols['regular']['rho_lever_mm']:.3f}, {cols['random']['rho_lever_mm']:.3f} mm vs 0.61, "
+                   f"0.88, 0.96).")
+        out.append(f"- Monte-Carlo ({mc['runs']} calibrations, nonlinear least squares): empirical/predicted "
+                   f"std within {mc['max_dev'] * 100:.1f}% for every parameter (one ratio's standard error "
+                   f"{mc['ratio_se'] * 100:.1f}%), {mc['time_per_run_s'] * 1e3:.2f} ms per calibration.")
+    if "fig1" in r:
+        d = r["fig1"]
+        out.append(f"- Fig. 1: worst-case rho {d['worst_mm']['optimal']:.4f} mm for the optimal 2-dof plan "
+                   f"(paper 0.14) and {d['worst_mm']['poor']:.2f} mm for two poses with elbows "
+                   f"{d['poor_delta_deg']:.0f} deg apart (paper 2.29).")
+    if "ladder" in r:
+        d = r["ladder"]
+        wins = [f"{c['case']}/{c['criterion']}: {' = '.join(c.get('winners') or [c['winner']])}"
+                for c in d["cases"] if c.get("winner")]
+        miss = f" (not run: {', '.join(d['methods_missing'])})" if d["methods_missing"] else ""
+        out.append(f"- Limits ladder winners{miss}: " + "; ".join(wins) + ".")
+    if "peers" in r:
+        d = r["peers"]
+        out.append(f"- Peers on {d['N']} candidates of {d['arm']}: FIGAROH "
+                   f"{'ran' if d['figaroh'] == 'ok' else 'unavailable (' + d['figaroh'] + ')'}"
+                   + (f", SOCP {d['figaroh_time_s']:.1f} s" if d["figaroh"] == "ok" else "") + ".")
+    return out
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -64,12 +64,15 @@ def run(ctx: Context) -> dict[str, Any]:
             ok = [r for r in res if r[key] is not None and r["status"] not in ("error", "solver_error")
                   and not r["pose_count_mismatch"] and not r["outside_limits"]]
             ok.sort(key=lambda r: -r[key])
+            # Methods within 1e-6 of the best share the win; the margin is over the best of the rest.
+            top = [r["method"] for r in ok if ok and r[key] >= ok[0][key] - 1e-6]
+            rest = [r for r in ok if r["method"] not in top]
             winner = ok[0] if ok else None
-            margin = (winner[key] - ok[1][key]) if len(ok) > 1 else None
+            margin = (ok[0][key] - rest[0][key]) if ok and rest else None
             rows.append({"case": label, "ranges_deg": ranges.tolist(), "all_below_pi": bool(np.all(ranges < 180)),
                          "criterion": crit, "bound_source": None if bounds is None else bounds.source,
-                         "results": res, "winner": None if winner is None else winner["method"],
-                         "runner_up": ok[1]["method"] if len(ok) > 1 else None, "margin": margin})
+                         "results": res, "winner": None if winner is None else winner["method"], "winners": top,
+                         "runner_up": rest[0]["method"] if rest else None, "margin": margin})
     return {"name": NAME, "poses": m, "draws": draws, "methods_run": methods,
             "methods_missing": missing_methods(), "cases": rows}
 
@@ -100,9 +103,13 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
                         fmt(r["time_s"] * 1e3, ".1f"), fmt(r["time_s"] / baseline_s, ".0f")])
         lines.append(md_table(["method", "status", "D-eff", "A-eff", "time ms", "x evaluate"], tab))
         if row["winner"]:
-            mg = f" by {row['margin']:.4f} {key} over {row['runner_up']}" if row["margin"] is not None else ""
+            wins = row.get("winners") or [row["winner"]]
+            who = " = ".join(f"**{w}**" for w in wins)
+            tie = " (tied within 1e-6)" if len(wins) > 1 else ""
+            mg = (f", ahead by {row['margin']:.4f} in {key} of {row['runner_up']}"
+                  if row["margin"] is not None else "")
             lines.append("")
-            lines.append(f"Winner ({row['criterion']}): **{row['winner']}**{mg}.")
+            lines.append(f"Winner ({row['criterion']}): {who}{tie}{mg}.")
         errs = [r for r in row["results"] if r["status"] == "error"]
         for r in errs:
             lines.append(f"- {r['method']} failed: {r['message']}")
