@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
@@ -11,7 +10,7 @@ from numpy.typing import NDArray
 
 from .. import criteria as C
 from ..models import KinematicModel
-from .common import Context, fmt, md_table, random_plan, regular_plan
+from .common import Context, md_table, random_plan, regular_plan
 
 NAME = "table1"
 TITLE = "Table 1: proposed, regular and random plans (paper-6dof, 12 poses, sigma = 0.1 mm)"
