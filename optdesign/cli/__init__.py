@@ -21,8 +21,10 @@ COMMANDS: dict[str, str] = {
     "evaluate": "evaluate",
     "pattern": "pattern",
     "examples": "examples",
-    "export": "export",
+    "simulate": "simulate",
     "plot": "plot",
+    "export": "export",
+    "bench": "bench",
 }
 
 EXIT_USAGE = 2
