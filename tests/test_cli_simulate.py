@@ -36,3 +36,31 @@ def test_plan_outside_limits_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2
     assert "outside the joint limits" in err and len(err.strip().splitlines()) == 1
+
+
+def test_bench_json_runs_table1_quick(tmp_path, capsys):
+    import json as _json
+
+    from optdesign.cli import main as _main
+
+    code = _main(["bench", "--quick", "--only", "table1", "--out", str(tmp_path), "--json"])
+    out, _ = capsys.readouterr()
+    assert code == 0
+    d = _json.loads(out)
+    assert set(d["sections"]) == {"table1"}
+    res = _json.loads(open(d["sections"]["table1"]["results"]).read())
+    # the proposed column is the paper's to the printed digits
+    assert [round(v, 2) for v in res["columns"]["proposed"]["dq_mdeg"]] == [1.18, 1.50, 1.65, 2.07, 2.76, 4.13]
+    assert (tmp_path / "REPORT.md").read_text().count("Table 1") >= 1
+
+
+def test_bench_unknown_section_exits_2(capsys):
+    import pytest as _pytest
+
+    from optdesign.cli import main as _main
+
+    with _pytest.raises(SystemExit) as e:
+        _main(["bench", "--only", "nope"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "nope" in err

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from ._common import add_json_argument, print_json
+
 HELP = "run the benchmark suite: Table 1, Fig. 1, limits ladder, scaling, spatial arms, peers"
 EXAMPLE = """optdesign bench --quick
 optdesign bench --only table1 --out /tmp/bench"""
@@ -15,12 +17,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from ..bench import add_arguments as add
 
     add(p)
+    add_json_argument(p)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..bench import default_out_dir, run_suite
 
     out = Path(args.out) if args.out else default_out_dir()
-    run_suite(quick=args.quick, only=args.only, out_dir=out, seed=args.seed)
-    sys.stderr.write(f"report: {out / 'REPORT.md'}\n")
+    done = run_suite(quick=args.quick, only=args.only, out_dir=out, seed=args.seed, verbose=not args.json)
+    report = out / "REPORT.md"
+    if args.json:
+        print_json({"report": str(report),
+                    "sections": {name: {"elapsed_s": d.get("elapsed_s"),
+                                        "results": str(out / "results" / f"{name}.json")}
+                                 for name, d in done.items()}})
+    else:
+        sys.stderr.write(f"report: {report}\n")
     return 0
