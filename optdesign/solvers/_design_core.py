@@ -1,0 +1,612 @@
+"""Numerics of candidate-based design on generic blocks (no robot model inside).
+
+A *block* ``B_i`` (r, p) is the weighted Jacobian (or regressor rows) of
+candidate i; ``A_i = B_i^T B_i`` its information. Everything here works on an
+(N, r, p) array of blocks:
+
+* :func:`relax` -- the approximate design: weights ``w >= 0``, ``sum w = 1``,
+  maximising ``log det M(w)`` (D) or minimising ``trace(S M(w)^-1 S)`` (A),
+  ``M(w) = sum_i w_i A_i``. A barrier Newton method on an active set of
+  candidates with column generation over all of them (pure numpy; scales to
+  10^5 candidates and more) or cvxpy + Clarabel (:func:`relax_cvxpy`).
+* :func:`sensitivity` and :func:`kw_bounds` -- the Kiefer-Wolfowitz
+  equivalence bounds, valid from *any* weights ``w``:
+
+  - D: with ``d_i(w) = trace(M(w)^-1 A_i)`` (``sum_i w_i d_i = p``), every
+    approximate design w' has ``det(M(w)^-1 M(w'))^(1/p) <= trace(M(w)^-1
+    M(w'))/p = sum_i w'_i d_i / p <= max_i d_i / p`` (AM-GM), so
+    ``log det M(w') <= log det M(w) + p log(max d / p)``; at the optimum
+    ``max d = p`` and the bound is tight.
+  - A: with ``g_i(w) = trace(M^-1 S^2 M^-1 A_i)`` (``sum_i w_i g_i =
+    phi_A(w) = trace(S M^-1 S)``), Cauchy-Schwarz on ``<N^1/2 M^-1 S,
+    N^-1/2 S>_F`` (N = M(w')) gives ``phi_A(w)^2 <= (sum_i w'_i g_i)
+    phi_A(w') <= max g * phi_A(w')``, so ``phi_A(w') >= phi_A(w)^2 / max g``;
+    at the optimum ``max g = phi_A`` and the bound is tight.
+
+  An exact design of k candidates (repeats allowed) is k times an approximate
+  one, so ``log det M <= p log k + log det M(w) + p log(max d / p)`` and
+  ``trace(S M^-1 S) >= phi_A(w)^2 / (k max g)``.
+* :func:`efficient_rounding` -- Pukelsheim-Rieder rounding of weights to k counts.
+* :func:`exchange` -- Fedorov exchange for exact k-point designs (distinct
+  candidates), every swap scored with rank-2r updates (matrix determinant
+  lemma for D, Sherman-Morrison-Woodbury for A), vectorised over all
+  (removed, added) pairs, from several seeded greedy/random starts.
+
+Internally the blocks are rescaled (:func:`normalise`) so that the uniform
+design has ``trace M = p``; log det and A-values are converted back to the
+caller's units by the public functions in :mod:`optdesign.select`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from scipy.linalg import cho_factor, cho_solve
+
+from .. import criteria as C
+
+__all__ = ["normalise", "sensitivity", "criterion_value", "relax", "relax_cvxpy", "RelaxOutcome",
+           "kw_bounds", "efficient_rounding", "exchange", "ExchangeOutcome", "greedy",
+           "swap_scores"]
+
+Array = NDArray[np.float64]
+
+
+# -- small helpers --------------------------------------------------------------------------------
+def normalise(blocks: Array) -> tuple[Array, float]:
+    """``(c * blocks, c)`` with c chosen so that the uniform design has ``trace M = p``.
+
+    Information entries of weighted Jacobians are ~1/sigma^2 (1e8 for 0.1 mm);
+    rescaling keeps ridges, tolerances and the conic solver well conditioned.
+    """
+    p = blocks.shape[2]
+    mean_tr = float(np.einsum("kri,kri->", blocks, blocks)) / blocks.shape[0]
+    c = float(np.sqrt(p / mean_tr)) if mean_tr > 0 else 1.0
+    return blocks * c, c
+
+
+def _chol_inv(M: Array) -> Array | None:
+    """``L^-1`` for ``M = L L^T`` (None when M is not numerically positive definite)."""
+    L = C._cholesky(M)
+    if L is None:
+        return None
+    return C._tri_inv(L)
+
+
+def criterion_value(M: Array, criterion: str, scales: Array) -> float:
+    """log det M (D) or trace(S M^-1 S) (A), via :mod:`optdesign.criteria`."""
+    return C.log_det(M) if criterion == "D" else C.a_value(M, scales)
+
+
+def sensitivity(blocks: Array, Minv_factor: Array, criterion: str, scales: Array,
+                chunk: int = 20000) -> Array:
+    """The KW sensitivity of every block: ``d_i`` (D) or ``g_i`` (A), shape (N,).
+
+    Parameters
+    ----------
+    blocks : (N, r, p)
+    Minv_factor : (p, p)
+        ``L^-1`` with ``M = L L^T``.
+    """
+    N, r, p = blocks.shape
+    if criterion == "D":
+        T = Minv_factor.T                                     # d_i = ||B_i L^-T||_F^2
+    else:
+        T = (Minv_factor.T @ Minv_factor) * scales[None, :]   # g_i = ||B_i M^-1 S||_F^2
+    out = np.empty(N)
+    for s in range(0, N, chunk):
+        X = blocks[s:s + chunk].reshape(-1, p) @ T
+        out[s:s + chunk] = np.einsum("ij,ij->i", X, X).reshape(-1, r).sum(axis=1)
+    return out
+
+
+# -- relaxation -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RelaxOutcome:
+    """An approximate design on normalised blocks.
+
+    Attributes
+    ----------
+    weights : (N,)
+        ``w >= 0``, ``sum w = 1``.
+    value : float
+        Criterion of ``M(w)`` (normalised units): log det (D) or A-value.
+    sens_max : float
+        ``max_i d_i(w)`` (D) or ``max_i g_i(w)`` (A) over the blocks given.
+    gap : float
+        KW efficiency gap: ``max d / p - 1`` (D) or ``max g / phi_A - 1`` (A); 0 at the optimum.
+    iterations : int
+        Newton steps (numpy) or solver iterations (cvxpy).
+    converged : bool
+        ``gap <= tol`` reached before the iteration cap.
+    """
+
+    weights: Array
+    value: float
+    sens_max: float
+    gap: float
+    iterations: int
+    converged: bool
+
+
+def _information(blocks: Array, w: Array) -> Array:
+    return C.information_matrix(blocks, w)
+
+
+def _gap(blocks: Array, w: Array, criterion: str, scales: Array) -> tuple[float, float, float]:
+    """(value, sens_max, gap) of weights w over all blocks."""
+    M = _information(blocks, w)
+    Li = _chol_inv(M)
+    if Li is None:
+        return (-np.inf if criterion == "D" else np.inf), np.inf, np.inf
+    s = sensitivity(blocks, Li, criterion, scales)
+    val = criterion_value(M, criterion, scales)
+    ref = blocks.shape[2] if criterion == "D" else val
+    return val, float(s.max()), float(s.max() / ref - 1.0)
+
+
+def _newton_barrier(B: Array, w0: Array, criterion: str, scales: Array, tol: float,
+                    mu0: float, max_iter: int) -> tuple[Array, int]:
+    """Minimise ``f(w) - mu sum log w`` on the simplex, mu -> 0 (a path-following barrier method).
+
+    ``f = -log det M(w)`` (D) or ``trace(S M^-1 S) / phi_A(w0)`` (A). Each Newton
+    step solves the equality-constrained system with the exact Hessian:
+    D: ``H_ij = ||B_i M^-1 B_j^T||_F^2``; A: ``H_ij = 2 <B_i M^-1 B_j^T, B_i W B_j^T>_F``
+    with ``W = M^-1 S^2 M^-1``. The barrier gap ``a * mu`` bounds ``f(w_mu) - f*``.
+    """
+    a, r, p = B.shape
+    w = np.maximum(np.asarray(w0, dtype=float), 1e-12)
+    w /= w.sum()
+    Bf = B.reshape(a * r, p)
+    fscale = 1.0
+    if criterion == "A":
+        fscale = 1.0 / C.a_value(_information(B, w), scales)
+
+    def f_val(w_: Array) -> float:
+        M = _information(B, w_)
+        if criterion == "D":
+            ld = C.log_det(M)
+            return np.inf if not np.isfinite(ld) else -ld
+        return fscale * C.a_value(M, scales)
+
+    mu = mu0
+    it = 0
+    while it < max_iter:
+        M = _information(B, w)
+        Li = _chol_inv(M)
+        if Li is None:  # only for degenerate blocks: a barrier iterate has w > 0
+            break
+        X = Bf @ Li.T
+        K = (X @ X.T).reshape(a, r, a, r)                     # B_i M^-1 B_j^T
+        if criterion == "D":
+            sens = np.einsum("ij,ij->i", X, X).reshape(a, r).sum(axis=1)
+            grad = -sens
+            H = np.einsum("iajb,iajb->ij", K, K)
+            ref = float(p)
+        else:
+            Y = Bf @ ((Li.T @ Li) * scales[None, :])           # rows of B M^-1 S
+            sens = fscale * np.einsum("ij,ij->i", Y, Y).reshape(a, r).sum(axis=1)
+            grad = -sens
+            T = (Y @ Y.T).reshape(a, r, a, r)                 # B_i W B_j^T
+            H = 2.0 * fscale * np.einsum("iajb,iajb->ij", K, T)
+            ref = float(sens @ w)                             # = f(w)
+        gF = grad - mu / w
+        Kmat = H + np.diag(mu / w ** 2)
+        rhs = np.stack([-gF, np.ones(a)], axis=1)
+        try:
+            sol = cho_solve(cho_factor(Kmat, lower=True, check_finite=False), rhs, check_finite=False)
+        except np.linalg.LinAlgError:
+            sol = np.linalg.lstsq(Kmat, rhs, rcond=None)[0]
+        x, y = sol[:, 0], sol[:, 1]
+        step = x - (x.sum() / y.sum()) * y
+        dec = float(-gF @ step)                                # Newton decrement squared
+        it += 1
+        if dec <= 0.5 * mu:
+            # Centred: on the central path max sens <= ref + a mu, so the KW gap is <= a mu / ref.
+            if a * mu <= tol * ref:
+                break
+            mu *= 0.05
+            continue
+        neg = step < 0
+        tmax = float(np.min(-w[neg] / step[neg])) if neg.any() else np.inf
+        t = min(1.0, 0.99 * tmax)
+        F0 = f_val(w) - mu * float(np.sum(np.log(w)))
+        slope = float(gF @ step)
+        while t > 1e-14:
+            wn = w + t * step
+            Fn = f_val(wn) - mu * float(np.sum(np.log(wn)))
+            if Fn <= F0 + 0.25 * t * slope:
+                break
+            t *= 0.5
+        else:
+            mu *= 0.05
+            continue
+        w = wn / wn.sum()
+    return w, it
+
+
+def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol: float = 1e-9,
+          max_iter: int = 2000, w0: Array | None = None, active_max: int = 300,
+          max_rounds: int = 30) -> RelaxOutcome:
+    """The approximate D- or A-optimal design over the candidate blocks (numpy only).
+
+    Column generation: a barrier Newton method solves the problem restricted
+    to an active set of at most ``active_max`` candidates; the sensitivity of
+    *all* candidates is then computed in one batched product and the most
+    violating ones (``d_i > p``, resp. ``g_i > phi_A``) join the active set,
+    until the KW gap over all candidates is below ``tol``. Cost per round:
+    O(N r p^2) for the check plus the small Newton solve, so 10^5 candidates
+    take well under a second for p ~ 12.
+
+    Parameters
+    ----------
+    blocks : (N, r, p)
+        Normalised blocks (see :func:`normalise`).
+    criterion : {"D", "A"}
+    scales : (p,), optional
+        ``S = diag(scales)`` of the A-criterion (ones by default).
+    tol : float
+        Target KW gap (``max d / p - 1`` or ``max g / phi_A - 1``).
+    max_iter : int
+        Cap on the total number of Newton steps.
+    w0 : (N,), optional
+        Warm start (weights; zeros allowed).
+    active_max : int
+        Largest active set; must exceed the support size (<= p(p+1)/2).
+
+    Returns
+    -------
+    RelaxOutcome
+    """
+    N, r, p = blocks.shape
+    scales = np.ones(p) if scales is None else np.asarray(scales, dtype=float)
+    ref_add = max(4 * p, 50)
+    if w0 is None:
+        # A few multiplicative steps on all candidates pick a sensible first active set.
+        w = np.full(N, 1.0 / N)
+        for _ in range(10 if N > active_max else 0):
+            M = _information(blocks, w)
+            Li = _chol_inv(M)
+            if Li is None:
+                break
+            s = sensitivity(blocks, Li, criterion, scales)
+            w = w * (s if criterion == "D" else np.sqrt(s))
+            w /= w.sum()
+    else:
+        w = np.asarray(w0, dtype=float).copy()
+    if N <= active_max:
+        active = np.arange(N)
+    else:
+        M = _information(blocks, w)
+        Li = _chol_inv(M)
+        s = sensitivity(blocks, Li, criterion, scales) if Li is not None else np.zeros(N)
+        top_w = np.argsort(-w)[: active_max // 2]
+        top_s = np.argsort(-s)[: active_max]
+        active = np.unique(np.concatenate([top_w, np.setdiff1d(top_s, top_w)[: active_max - top_w.size]]))
+    iters = 0
+    mu0 = 0.1 / max(active.size, 1)
+    wa = w[active] if w0 is not None and w[active].sum() > 0 else np.full(active.size, 1.0 / active.size)
+    val, smax, gap = np.nan, np.inf, np.inf
+    w_full = np.zeros(N)
+    for rnd in range(max_rounds):
+        wa = np.maximum(wa, 1e-3 / active.size)
+        wa, it = _newton_barrier(blocks[active], wa, criterion, scales, tol * 0.5, mu0,
+                                 max(max_iter - iters, 1))
+        iters += it
+        w_full = np.zeros(N)
+        w_full[active] = wa
+        M = _information(blocks, w_full)
+        Li = _chol_inv(M)
+        if Li is None:
+            break
+        s = sensitivity(blocks, Li, criterion, scales)
+        val = criterion_value(M, criterion, scales)
+        ref = p if criterion == "D" else val
+        smax = float(s.max())
+        gap = smax / ref - 1.0
+        if gap <= tol or iters >= max_iter or N == active.size:
+            break
+        viol = np.flatnonzero(s > ref * (1 + tol))
+        viol = viol[np.argsort(-s[viol])][:ref_add]
+        viol = np.setdiff1d(viol, active)
+        if viol.size == 0:
+            break
+        # Keep the support (w clearly > 0), drop the rest when the active set is full.
+        keep = active
+        if active.size + viol.size > active_max:
+            order = np.argsort(-wa)[: max(active_max - viol.size, 1)]
+            keep = active[order[wa[order] > 1e-6 * wa.max()]]
+        keep_w = w_full[keep]
+        active = np.concatenate([keep, viol])
+        wa = np.concatenate([keep_w, np.full(viol.size, 1.0 / active.size)])
+        wa /= wa.sum()
+        mu0 = 1e-4 / active.size
+    # The barrier leaves ~mu / (p - d_i) on non-support points: clip them for a clean
+    # support, unless that loosens the KW gap beyond tol.
+    val, smax, gap = _gap(blocks, w_full, criterion, scales)
+    clipped = np.where(w_full < 1e-7 * w_full.max(), 0.0, w_full)
+    clipped /= clipped.sum()
+    c_val, c_smax, c_gap = _gap(blocks, clipped, criterion, scales)
+    if c_gap <= max(tol, gap):
+        w_full, val, smax, gap = clipped, c_val, c_smax, c_gap
+    return RelaxOutcome(w_full, val, smax, gap, iters, bool(gap <= max(tol, 1e-12) * 10))
+
+
+def relax_cvxpy(blocks: Array, criterion: str = "D", scales: Array | None = None,
+                solver: str = "CLARABEL") -> RelaxOutcome:
+    """The approximate design by conic programming (cvxpy + Clarabel).
+
+    D: ``maximise log_det(M(w))``; A: ``minimise tr_inv(S^-1 M(w) S^-1)``
+    (= ``trace(S M^-1 S)``), both with ``w >= 0, sum w = 1``. cvxpy is imported here.
+    """
+    import cvxpy as cp
+
+    N, r, p = blocks.shape
+    scales = np.ones(p) if scales is None else np.asarray(scales, dtype=float)
+    A = np.einsum("kri,krj->kij", blocks, blocks)
+    if criterion == "A":
+        A = A / scales[None, :, None] / scales[None, None, :]
+    iu = np.triu_indices(p)
+    w = cp.Variable(N, nonneg=True)
+    Aflat = A.reshape(N, p * p)
+    Mexpr = cp.reshape(Aflat.T @ w, (p, p), order="C")
+    Mexpr = (Mexpr + Mexpr.T) / 2
+    obj = cp.Maximize(cp.log_det(Mexpr)) if criterion == "D" else cp.Minimize(cp.tr_inv(Mexpr))
+    prob = cp.Problem(obj, [cp.sum(w) == 1])
+    prob.solve(solver=solver)
+    del iu
+    wv = np.maximum(np.asarray(w.value, dtype=float).ravel(), 0.0)
+    wv /= wv.sum()
+    val, smax, gap = _gap(blocks, wv, criterion, scales)
+    iters = int(getattr(prob.solver_stats, "num_iters", 0) or 0)
+    return RelaxOutcome(wv, val, smax, gap, iters, prob.status == "optimal")
+
+
+def kw_bounds(value_D: float, smax_D: float, value_A: float, smax_A: float, p: int,
+              k: int) -> tuple[float, float]:
+    """KW bounds for exact k-point designs from the figures of one approximate design w.
+
+    Returns ``(log_det_max, a_min)``: ``p log k + log det M(w) + p log(max(max d, p) / p)``
+    and ``phi_A(w)^2 / (k max g)`` (see the module docstring). Valid for any w.
+    """
+    ld = p * np.log(k) + value_D + p * np.log(max(smax_D, p) / p) if np.isfinite(value_D) else np.inf
+    a = value_A ** 2 / (k * max(smax_A, value_A)) if np.isfinite(value_A) and smax_A > 0 else 0.0
+    return float(ld), float(a)
+
+
+# -- rounding -------------------------------------------------------------------------------------
+def efficient_rounding(w: Array, k: int) -> NDArray[np.int64]:
+    """Pukelsheim-Rieder efficient rounding of weights ``w`` to integer counts summing to ``k``.
+
+    ``n_i = ceil((k - l/2) w_i)`` on the support (l points), then counts are
+    raised where ``n_i / w_i`` is smallest, or lowered where ``(n_i - 1) / w_i``
+    is largest, until they sum to k.
+    """
+    w = np.asarray(w, dtype=float)
+    n = np.zeros(w.size, dtype=np.int64)
+    sup = np.flatnonzero(w > 0)
+    ws = w[sup]
+    ns = np.ceil((k - sup.size / 2.0) * ws).astype(np.int64)
+    ns = np.maximum(ns, 0)
+    while ns.sum() < k:
+        ns[np.argmin(ns / ws)] += 1
+    while ns.sum() > k:
+        ratio = np.where(ns > 0, (ns - 1) / ws, -np.inf)
+        ns[np.argmax(ratio)] -= 1
+    n[sup] = ns
+    return n
+
+
+# -- exchange -------------------------------------------------------------------------------------
+def _inverse(M: Array) -> Array | None:
+    Li = _chol_inv(M)
+    return None if Li is None else Li.T @ Li
+
+
+def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion: str,
+                scales: Array, cand: NDArray[np.int64] | None = None) -> Array:
+    """Change of the criterion for every swap (remove ``design[j]``, add ``cand[i]``): (k, len(cand)).
+
+    With ``U = [B_i^T, B_j^T]`` (p, 2r), ``D = diag(I_r, -I_r)`` and
+    ``G = U^T M^-1 U``, the swap gives ``M' = M + U D U^T`` and
+
+    * D: ``log det M' - log det M = log det(I + D G)`` (matrix determinant lemma);
+    * A: ``phi_A(M') - phi_A(M) = -trace((I + D G)^-1 D U^T W U)``, ``W = M^-1 S^2 M^-1``
+      (Sherman-Morrison-Woodbury).
+
+    Swaps that make M' singular score ``-inf`` (D) or ``+inf`` (A).
+    """
+    N, r, p = blocks.shape
+    cand = np.arange(N) if cand is None else cand
+    Bd = blocks[design]                                        # (k, r, p)
+    k = design.size
+    Fd = Bd @ Minv                                             # B_j M^-1
+    Qd = np.einsum("jap,jbp->jab", Fd, Bd)                     # (k, r, r)
+    if criterion == "A":
+        W = Minv @ (scales[:, None] ** 2 * Minv)
+        Td = np.einsum("jap,pq,jbq->jab", Bd, W, Bd)
+    sign = np.concatenate([np.ones(r), -np.ones(r)])
+    out = np.empty((k, cand.size))
+    I2 = np.eye(2 * r)
+    step = max(1, 400000 // (k * r * r * 4))
+    for s in range(0, cand.size, step):
+        idx = cand[s:s + step]
+        Bc = blocks[idx]                                       # (c, r, p)
+        Fc = Bc @ Minv
+        Qc = np.einsum("iap,ibp->iab", Fc, Bc)                 # (c, r, r)
+        R = np.einsum("iap,jbp->jiab", Fc, Bd)                 # (k, c, r, r) = B_i M^-1 B_j^T
+        c = idx.size
+        G = np.empty((k, c, 2 * r, 2 * r))
+        G[:, :, :r, :r] = Qc[None]
+        G[:, :, :r, r:] = R
+        G[:, :, r:, :r] = np.swapaxes(R, -1, -2)
+        G[:, :, r:, r:] = Qd[:, None]
+        E = I2 + sign[:, None] * G
+        if criterion == "D":
+            sgn, ld = np.linalg.slogdet(E)
+            out[:, s:s + step] = np.where(sgn > 0, ld, -np.inf)
+        else:
+            Tc = np.einsum("iap,pq,ibq->iab", Bc, W, Bc)
+            Tx = np.einsum("iap,pq,jbq->jiab", Bc, W, Bd)
+            H = np.empty_like(G)
+            H[:, :, :r, :r] = Tc[None]
+            H[:, :, :r, r:] = Tx
+            H[:, :, r:, :r] = np.swapaxes(Tx, -1, -2)
+            H[:, :, r:, r:] = Td[:, None]
+            sgn, _ = np.linalg.slogdet(E)
+            ok = sgn > 0
+            Eok = np.where(ok[..., None, None], E, I2)
+            X = np.linalg.solve(Eok, sign[:, None] * H)
+            delta = -np.trace(X, axis1=-2, axis2=-1)
+            out[:, s:s + step] = np.where(ok, delta, np.inf)
+    return out
+
+
+def greedy(blocks: Array, k: int, criterion: str, scales: Array, ridge: float,
+           start: NDArray[np.int64] | None = None, pool: NDArray[np.int64] | None = None
+           ) -> NDArray[np.int64]:
+    """Greedy build-up (distinct candidates) on ``M + ridge I``, from ``start`` (may be empty).
+
+    Adding block i changes log det by ``log det(I + B_i M^-1 B_i^T)`` and the A-value by
+    ``-trace((I + B_i M^-1 B_i^T)^-1 B_i W B_i^T)``; the ridge keeps M invertible
+    while fewer than p/r points are chosen.
+    """
+    N, r, p = blocks.shape
+    pool = np.arange(N) if pool is None else pool
+    chosen = [] if start is None else [int(i) for i in start]
+    M = ridge * np.eye(p) + (C.information_matrix(blocks[chosen]) if chosen else 0.0)
+    taken = np.zeros(N, dtype=bool)
+    taken[chosen] = True
+    Bp = blocks[pool]
+    Ir = np.eye(r)
+    while len(chosen) < k:
+        Minv = _inverse(M)
+        if Minv is None:
+            Minv = np.linalg.pinv(M)
+        F = Bp @ Minv
+        Q = np.einsum("iap,ibp->iab", F, Bp)
+        if criterion == "D":
+            score = np.linalg.slogdet(Ir + Q)[1]
+        else:
+            W = Minv @ (scales[:, None] ** 2 * Minv)
+            T = np.einsum("iap,pq,ibq->iab", Bp, W, Bp)
+            score = np.trace(np.linalg.solve(Ir + Q, T), axis1=-2, axis2=-1)
+        score = np.where(taken[pool], -np.inf, score)
+        best = int(pool[int(np.argmax(score))])
+        chosen.append(best)
+        taken[best] = True
+        M = M + blocks[best].T @ blocks[best]
+    return np.array(chosen, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class ExchangeOutcome:
+    """An exact design from :func:`exchange`.
+
+    Attributes
+    ----------
+    indices : (k,) sorted candidate indices (distinct)
+    value : float
+        Criterion of the design (normalised units).
+    swaps : int
+        Swaps made over all starts.
+    hit_limit : bool
+        Some start stopped at ``max_swaps``.
+    start_values : tuple of float
+        Final value of each start.
+    """
+
+    indices: NDArray[np.int64]
+    value: float
+    swaps: int
+    hit_limit: bool
+    start_values: tuple[float, ...]
+
+
+def _exchange_one(blocks: Array, design: NDArray[np.int64], criterion: str, scales: Array,
+                  ridge: float, pool: NDArray[np.int64], max_swaps: int, tol: float
+                  ) -> tuple[NDArray[np.int64], int, bool]:
+    """Best-pair Fedorov exchange from one start; returns (design, swaps, hit_limit)."""
+    N, r, p = blocks.shape
+    design = design.copy()
+    swaps = 0
+    in_design = np.zeros(N, dtype=bool)
+    in_design[design] = True
+    M = C.information_matrix(blocks[design]) + ridge * np.eye(p)
+    while swaps < max_swaps:
+        Minv = _inverse(M)
+        if Minv is None:
+            return design, swaps, False
+        sc = swap_scores(blocks, design, Minv, criterion, scales, pool)
+        sc[:, in_design[pool]] = -np.inf if criterion == "D" else np.inf
+        if criterion == "D":
+            j, i = np.unravel_index(int(np.argmax(sc)), sc.shape)
+            improve = sc[j, i]
+            ok = improve > tol
+        else:
+            j, i = np.unravel_index(int(np.argmin(sc)), sc.shape)
+            improve = -sc[j, i]
+            ok = improve > tol * C.a_value(M, scales)
+        if not ok:
+            return design, swaps, False
+        out, new = design[j], pool[i]
+        M = M + blocks[new].T @ blocks[new] - blocks[out].T @ blocks[out]
+        in_design[out], in_design[new] = False, True
+        design[j] = new
+        swaps += 1
+    return design, swaps, True
+
+
+def exchange(blocks: Array, k: int, criterion: str = "D", scales: Array | None = None,
+             starts: int = 5, rng: np.random.Generator | None = None,
+             init: list[NDArray[np.int64]] | None = None, pool: NDArray[np.int64] | None = None,
+             max_swaps: int = 500, tol: float = 1e-10) -> ExchangeOutcome:
+    """Exact k-point design (distinct candidates) by Fedorov exchange from several starts.
+
+    Starts: the given ``init`` designs, then a greedy build-up, then greedy
+    build-ups from a few random points (seeded by ``rng``). Each start is
+    exchanged to a local optimum (no swap improves by more than ``tol``,
+    absolute in log det, relative in A), first on ``M + ridge I`` while it is
+    singular, then on M itself. The best design over all starts is returned.
+
+    Parameters
+    ----------
+    blocks : (N, r, p)
+        Normalised blocks.
+    k : int
+        Design size (``k <= N``).
+    pool : (P,), optional
+        Candidates allowed to enter the design (all by default).
+    """
+    N, r, p = blocks.shape
+    scales = np.ones(p) if scales is None else np.asarray(scales, dtype=float)
+    rng = np.random.default_rng(0) if rng is None else rng
+    pool = np.arange(N) if pool is None else np.asarray(pool, dtype=np.int64)
+    ridge = 1e-8
+    starts_list: list[NDArray[np.int64]] = [np.asarray(d, dtype=np.int64) for d in (init or [])]
+    starts_list.append(greedy(blocks, k, criterion, scales, ridge, pool=pool))
+    n_seed = max(1, min(k - 1, -(-p // (2 * r))))
+    while len(starts_list) < max(starts, 1) + len(init or []):
+        # Alternate greedy completions of a few random points and plain random subsets:
+        # greedy starts are good, random ones reach other basins.
+        if len(starts_list) % 2:
+            seed_pts = rng.choice(pool, size=min(n_seed, pool.size), replace=False)
+            starts_list.append(greedy(blocks, k, criterion, scales, ridge, start=seed_pts, pool=pool))
+        else:
+            starts_list.append(rng.choice(pool, size=k, replace=False))
+    best, best_val, total, limit, vals = None, None, 0, False, []
+    for d0 in starts_list:
+        d, s1, h1 = _exchange_one(blocks, d0, criterion, scales, ridge, pool, max_swaps, tol)
+        d, s2, h2 = _exchange_one(blocks, d, criterion, scales, 0.0, pool, max_swaps, tol)
+        total += s1 + s2
+        limit |= h1 or h2
+        v = criterion_value(C.information_matrix(blocks[d]), criterion, scales)
+        vals.append(v)
+        better = best_val is None or (v > best_val if criterion == "D" else v < best_val)
+        if better:
+            best, best_val = d, v
+    assert best is not None
+    return ExchangeOutcome(np.sort(best), float(best_val), total, limit, tuple(vals))
