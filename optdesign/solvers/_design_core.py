@@ -44,8 +44,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from scipy.linalg import cho_factor, cho_solve
-
 from .. import criteria as C
 
 __all__ = ["normalise", "sensitivity", "criterion_value", "relax", "relax_cvxpy", "RelaxOutcome",
@@ -157,6 +155,8 @@ def _newton_barrier(B: Array, w0: Array, criterion: str, scales: Array, tol: flo
     D: ``H_ij = ||B_i M^-1 B_j^T||_F^2``; A: ``H_ij = 2 <B_i M^-1 B_j^T, B_i W B_j^T>_F``
     with ``W = M^-1 S^2 M^-1``. The barrier gap ``a * mu`` bounds ``f(w_mu) - f*``.
     """
+    from scipy.linalg import cho_factor, cho_solve
+
     a, r, p = B.shape
     w = np.maximum(np.asarray(w0, dtype=float), 1e-12)
     w /= w.sum()
@@ -427,7 +427,8 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
     Qd = np.einsum("jap,jbp->jab", Fd, Bd)                     # (k, r, r)
     if criterion == "A":
         W = Minv @ (scales[:, None] ** 2 * Minv)
-        Td = np.einsum("jap,pq,jbq->jab", Bd, W, Bd)
+        BWd = Bd @ W
+        Td = np.einsum("jap,jbp->jab", BWd, Bd)
     sign = np.concatenate([np.ones(r), -np.ones(r)])
     out = np.empty((k, cand.size))
     I2 = np.eye(2 * r)
@@ -449,8 +450,9 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
             sgn, ld = np.linalg.slogdet(E)
             out[:, s:s + step] = np.where(sgn > 0, ld, -np.inf)
         else:
-            Tc = np.einsum("iap,pq,ibq->iab", Bc, W, Bc)
-            Tx = np.einsum("iap,pq,jbq->jiab", Bc, W, Bd)
+            BWc = Bc @ W
+            Tc = np.einsum("iap,ibp->iab", BWc, Bc)
+            Tx = np.einsum("iap,jbp->jiab", BWc, Bd)
             H = np.empty_like(G)
             H[:, :, :r, :r] = Tc[None]
             H[:, :, :r, r:] = Tx
@@ -492,7 +494,7 @@ def greedy(blocks: Array, k: int, criterion: str, scales: Array, ridge: float,
             score = np.linalg.slogdet(Ir + Q)[1]
         else:
             W = Minv @ (scales[:, None] ** 2 * Minv)
-            T = np.einsum("iap,pq,ibq->iab", Bp, W, Bp)
+            T = np.einsum("iap,ibp->iab", Bp @ W, Bp)
             score = np.trace(np.linalg.solve(Ir + Q, T), axis1=-2, axis2=-1)
         score = np.where(taken[pool], -np.inf, score)
         best = int(pool[int(np.argmax(score))])
@@ -517,6 +519,8 @@ class ExchangeOutcome:
         Some start stopped at ``max_swaps``.
     start_values : tuple of float
         Final value of each start.
+    designs : tuple of ndarray
+        The distinct final designs of the starts, best first.
     """
 
     indices: NDArray[np.int64]
@@ -524,6 +528,7 @@ class ExchangeOutcome:
     swaps: int
     hit_limit: bool
     start_values: tuple[float, ...]
+    designs: tuple[NDArray[np.int64], ...] = ()
 
 
 def _exchange_one(blocks: Array, design: NDArray[np.int64], criterion: str, scales: Array,
@@ -597,16 +602,19 @@ def exchange(blocks: Array, k: int, criterion: str = "D", scales: Array | None =
             starts_list.append(greedy(blocks, k, criterion, scales, ridge, start=seed_pts, pool=pool))
         else:
             starts_list.append(rng.choice(pool, size=k, replace=False))
-    best, best_val, total, limit, vals = None, None, 0, False, []
+    total, limit, vals, finals = 0, False, [], []
     for d0 in starts_list:
         d, s1, h1 = _exchange_one(blocks, d0, criterion, scales, ridge, pool, max_swaps, tol)
         d, s2, h2 = _exchange_one(blocks, d, criterion, scales, 0.0, pool, max_swaps, tol)
         total += s1 + s2
         limit |= h1 or h2
-        v = criterion_value(C.information_matrix(blocks[d]), criterion, scales)
-        vals.append(v)
-        better = best_val is None or (v > best_val if criterion == "D" else v < best_val)
-        if better:
-            best, best_val = d, v
-    assert best is not None
-    return ExchangeOutcome(np.sort(best), float(best_val), total, limit, tuple(vals))
+        vals.append(criterion_value(C.information_matrix(blocks[d]), criterion, scales))
+        finals.append(np.sort(d))
+    sign = -1.0 if criterion == "D" else 1.0
+    order = np.argsort(sign * np.array(vals), kind="stable")
+    distinct: list[NDArray[np.int64]] = []
+    for i in order:
+        if not any(np.array_equal(finals[i], e) for e in distinct):
+            distinct.append(finals[i])
+    best = int(order[0])
+    return ExchangeOutcome(finals[best], float(vals[best]), total, limit, tuple(vals), tuple(distinct))
