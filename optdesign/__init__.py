@@ -22,6 +22,7 @@ from .models import KinematicModel, PlanarModel
 from .plan import Plan, load_plan
 from .result import STATUSES, Result
 from .robots import list_examples, load_example, load_robot
+from .select import SelectResult, select, select_continuous
 from .solvers import available_methods
 
 __version__ = "0.1.0"
@@ -30,6 +31,9 @@ __all__ = [
     "__version__",
     "design",
     "evaluate",
+    "select",
+    "select_continuous",
+    "SelectResult",
     "available_methods",
     "Result",
     "STATUSES",

@@ -334,32 +334,58 @@ def _info(N: int, rel: core.RelaxOutcome, out: core.ExchangeOutcome, pool: NDArr
 
 
 # -- continuous ----------------------------------------------------------------------------------
-def _batched(jac_fn: Callable[[Array], Array], lower: Array, where: str) -> tuple[Callable[[Array], Array], int, int]:
-    """A batched ``(m, n) -> (m, r, p)`` form of ``jac_fn``, detecting which form it has."""
+def _batched(jac_fn: Callable[[Array], Array], lower: Array, upper: Array,
+             where: str) -> tuple[Callable[[Array], Array], int, int]:
+    """A batched ``(m, n) -> (m, r, p)`` form of ``jac_fn``, detecting which form it has.
+
+    ``jac_fn`` is called on one pose (n,) and on two different poses (2, n): it is
+    taken as batched only if the second call returns the two single-pose results.
+    """
     n = lower.size
-    probe = np.tile(lower, (2, 1))
+    q0 = lower + 0.37 * (upper - lower)
+    q1 = lower + 0.71 * (upper - lower)
+
+    def single(q: Array) -> Array:
+        a = np.asarray(jac_fn(q.copy()), dtype=float)
+        if a.ndim == 3 and a.shape[0] == 1:   # a batched callable given one pose
+            a = a[0]
+        return a[None, :] if a.ndim == 1 else a
+
     try:
-        out = np.asarray(jac_fn(probe), dtype=float)
-        if out.ndim == 3 and out.shape[0] == 2:
-            return (lambda q: np.asarray(jac_fn(np.atleast_2d(q)), dtype=float)), out.shape[1], out.shape[2]
-        if out.ndim == 2 and out.shape[0] == 2 and n != 2:
-            return (lambda q: np.asarray(jac_fn(np.atleast_2d(q)), dtype=float)[:, None, :]), 1, out.shape[1]
-    except Exception:  # noqa: BLE001 - not batched; try one pose at a time below
-        pass
+        one = single(q0)
+    except Exception as e:  # noqa: BLE001 - a batched-only callable; try (2, n) below
+        one, err = None, e
+    pair = None
     try:
-        one = np.atleast_2d(np.asarray(jac_fn(lower.copy()), dtype=float))
-    except Exception as e:  # noqa: BLE001
-        raise InvalidInputError(f"The 'jac_fn' parameter of {where} failed on a pose at the lower "
-                                f"limits: {e}") from None
+        pair = np.asarray(jac_fn(np.stack([q0, q1])), dtype=float)
+        if pair.ndim == 2 and one is not None and one.shape[0] == 1:
+            pair = pair[:, None, :]
+    except Exception:  # noqa: BLE001 - not batched
+        pair = None
+    if one is None:
+        if pair is None or pair.ndim != 3 or pair.shape[0] != 2:
+            raise InvalidInputError(f"The 'jac_fn' parameter of {where} failed on a pose inside the "
+                                    f"box: {err}") from None
+        one = pair[0]
     if one.ndim != 2:
         raise InvalidInputError(f"The 'jac_fn' parameter of {where} must return an (r, p) array for "
                                 f"one pose (n,), or (m, r, p) for poses (m, n). Got shape {one.shape}.")
+    r, p = one.shape
+    if pair is not None and pair.shape == (2, r, p) and np.allclose(pair[0], one, rtol=1e-10, atol=0):
+        two = single(q1)
+        if two.shape == (r, p) and np.allclose(pair[1], two, rtol=1e-10, atol=0):
+            squeeze = pair.ndim == 3 and np.asarray(jac_fn(np.stack([q0, q1]))).ndim == 2
+
+            def batched(q: Array) -> Array:
+                out = np.asarray(jac_fn(np.atleast_2d(q)), dtype=float)
+                return out[:, None, :] if squeeze else out
+
+            return batched, r, p
 
     def looped(q: Array) -> Array:
-        q = np.atleast_2d(q)
-        return np.stack([np.atleast_2d(np.asarray(jac_fn(qi), dtype=float)) for qi in q])
+        return np.stack([single(qi) for qi in np.atleast_2d(q)])
 
-    return looped, one.shape[0], one.shape[1]
+    return looped, r, p
 
 
 def _fd_blocks(jac: Callable[[Array], Array], q: Array, lower: Array, upper: Array,
@@ -614,7 +640,7 @@ def select_continuous(jac_fn: Callable[[Array], Array], lower: Array, upper: Arr
     n_candidates = check_int(n_candidates, "n_candidates", where, minimum=1)
     box_rounds = check_int(box_rounds, "box_rounds", where, minimum=0)
     box_starts = check_int(box_starts, "box_starts", where, minimum=1)
-    jac, r, p = _batched(jac_fn, lo, where)
+    jac, r, p = _batched(jac_fn, lo, hi, where)
     k, crit, sc, meth, seed = _check_common(k, criterion, scales, method, seed, p, where)
     starts = check_int(starts, "starts", where, minimum=1)
     rng = np.random.default_rng(seed)

@@ -1,0 +1,111 @@
+"""Fedorov exchange on blocks: rank-2r swap formulas and brute-force optima."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from optdesign import PlanarModel
+from optdesign.solvers import _design_core as core
+
+
+def _direct(blocks: np.ndarray, idx, crit: str, scales: np.ndarray) -> float:
+    """The criterion recomputed from scratch with numpy's own det/inv (independent of criteria.py)."""
+    B = blocks[list(idx)]
+    M = np.einsum("kri,krj->ij", B, B)
+    if crit == "D":
+        sign, ld = np.linalg.slogdet(M)
+        return ld if sign > 0 else -np.inf
+    return float(np.trace(np.diag(scales) @ np.linalg.inv(M) @ np.diag(scales)))
+
+
+def _brute(blocks: np.ndarray, k: int, crit: str, scales: np.ndarray) -> float:
+    """Best criterion over all k-subsets, batched over subsets."""
+    subsets = np.array(list(itertools.combinations(range(blocks.shape[0]), k)))
+    A = np.einsum("kri,krj->kij", blocks, blocks)
+    M = A[subsets].sum(axis=1)
+    if crit == "D":
+        sign, ld = np.linalg.slogdet(M)
+        return float(np.max(np.where(sign > 0, ld, -np.inf)))
+    ok = np.linalg.eigvalsh(M)[:, 0] > 1e-10
+    inv = np.linalg.inv(np.where(ok[:, None, None], M, np.eye(M.shape[1])))
+    a = np.einsum("kii->k", inv * (scales[:, None] * scales[None, :]))
+    return float(np.min(np.where(ok, a, np.inf)))
+
+
+def _planar_blocks(seed: int, N: int = 14) -> tuple[np.ndarray, np.ndarray]:
+    m = PlanarModel([1.0, 0.7, 0.4], [-2.5] * 3, [2.5] * 3, 1e-3)
+    q = m.random_poses(N, np.random.default_rng(seed))
+    Bn, _ = core.normalise(m.weighted_jacobian(q))
+    return Bn, np.asarray(m.param_scales)
+
+
+@pytest.mark.parametrize("crit", ["D", "A"])
+def test_swap_scores_match_direct_recomputation(crit: str) -> None:
+    rng = np.random.default_rng(3)
+    blocks = rng.normal(size=(10, 2, 5))
+    scales = rng.uniform(0.5, 2.0, size=5)
+    design = np.array([0, 3, 5, 7])
+    M = np.einsum("kri,krj->ij", blocks[design], blocks[design])
+    sc = core.swap_scores(blocks, design, np.linalg.inv(M), crit, scales)
+    base = _direct(blocks, design, crit, scales)
+    for j in range(design.size):
+        for i in range(blocks.shape[0]):
+            if i in design:
+                continue
+            new = design.copy()
+            new[j] = i
+            want = _direct(blocks, new, crit, scales) - base
+            assert sc[j, i] == pytest.approx(want, rel=1e-8, abs=1e-10)
+
+
+def test_swap_to_a_singular_design_scores_minus_inf() -> None:
+    rng = np.random.default_rng(0)
+    blocks = rng.normal(size=(6, 1, 3))
+    blocks[5] = blocks[1]                      # swapping 0 for a copy of 1 loses rank
+    design = np.array([0, 1, 2])
+    M = np.einsum("kri,krj->ij", blocks[design], blocks[design])
+    sc = core.swap_scores(blocks, design, np.linalg.inv(M), "D", np.ones(3))
+    assert sc[0, 5] < -20 or np.isneginf(sc[0, 5])
+    sa = core.swap_scores(blocks, design, np.linalg.inv(M), "A", np.ones(3))
+    assert sa[0, 5] > 1e6 or np.isposinf(sa[0, 5])
+
+
+@pytest.mark.parametrize("crit", ["D", "A"])
+def test_greedy_step_takes_the_best_direct_addition(crit: str) -> None:
+    rng = np.random.default_rng(1)
+    blocks = rng.normal(size=(12, 2, 4))
+    start = np.array([2, 9])
+    chosen = core.greedy(blocks, 3, crit, np.ones(4), 0.0, start=start)
+    vals = [(_direct(blocks, [2, 9, i], crit, np.ones(4)), i) for i in range(12) if i not in (2, 9)]
+    best = max(vals)[1] if crit == "D" else min(vals)[1]
+    assert chosen[-1] == best
+
+
+@pytest.mark.parametrize("crit", ["D", "A"])
+@pytest.mark.parametrize("seed", range(4))
+def test_exchange_finds_the_brute_force_optimum(crit: str, seed: int) -> None:
+    blocks, scales = _planar_blocks(seed)
+    out = core.exchange(blocks, 4, crit, scales, starts=10, rng=np.random.default_rng(seed))
+    best = _brute(blocks, 4, crit, scales)
+    assert out.value == pytest.approx(best, rel=1e-9)
+    assert out.value == pytest.approx(_direct(blocks, out.indices, crit, scales), rel=1e-9)
+    assert np.unique(out.indices).size == 4 and np.all(np.diff(out.indices) > 0)
+
+
+def test_exchange_from_a_singular_start_reaches_a_full_rank_design() -> None:
+    # k r = p: the smallest identifying design; random starts are often singular.
+    blocks, scales = _planar_blocks(7, N=12)
+    out = core.exchange(blocks, 3, "D", scales, starts=6, init=[np.array([0, 0 + 1, 2])],
+                        rng=np.random.default_rng(0))
+    assert np.isfinite(out.value)
+    assert out.value == pytest.approx(_brute(blocks, 3, "D", scales), rel=1e-9)
+
+
+def test_exchange_is_deterministic_for_a_seed() -> None:
+    blocks, scales = _planar_blocks(2, N=30)
+    a = core.exchange(blocks, 6, "D", scales, starts=4, rng=np.random.default_rng(5))
+    b = core.exchange(blocks, 6, "D", scales, starts=4, rng=np.random.default_rng(5))
+    assert np.array_equal(a.indices, b.indices) and a.start_values == b.start_values
