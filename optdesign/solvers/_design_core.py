@@ -229,7 +229,7 @@ def _newton_barrier(B: Array, w0: Array, criterion: str, scales: Array, tol: flo
 
 
 def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol: float = 1e-9,
-          max_iter: int = 2000, w0: Array | None = None, active_max: int = 300,
+          max_iter: int = 2000, w0: Array | None = None, active_max: int | None = None,
           max_rounds: int = 30) -> RelaxOutcome:
     """The approximate D- or A-optimal design over the candidate blocks (numpy only).
 
@@ -254,8 +254,9 @@ def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol:
         Cap on the total number of Newton steps.
     w0 : (N,), optional
         Warm start (weights; zeros allowed).
-    active_max : int
-        Largest active set; must exceed the support size (<= p(p+1)/2).
+    active_max : int, optional
+        Largest active set; by default it starts at ``max(150, 3p)`` and doubles
+        while the support fills it, up to ``max(300, p(p+1)/2 + max(4p, 50))``.
 
     Returns
     -------
@@ -264,6 +265,11 @@ def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol:
     N, r, p = blocks.shape
     scales = np.ones(p) if scales is None else np.asarray(scales, dtype=float)
     ref_add = max(4 * p, 50)
+    # The Newton step costs O(a^2 r^2 p) for an active set of a candidates: start small and
+    # double when the support fills it, up to the largest possible support (Caratheodory:
+    # p(p+1)/2 points) plus room for new columns.
+    cap = max(300, p * (p + 1) // 2 + ref_add) if active_max is None else active_max
+    active_max = min(cap, max(150, 3 * p)) if active_max is None else active_max
     if w0 is None:
         # A few multiplicative steps on all candidates pick a sensible first active set.
         w = np.full(N, 1.0 / N)
@@ -315,6 +321,9 @@ def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol:
         if viol.size == 0:
             break
         # Keep the support (w clearly > 0), drop the rest when the active set is full.
+        support = int(np.sum(wa > 1e-6 * wa.max()))
+        if support > 0.6 * active_max and active_max < cap:
+            active_max = min(cap, 2 * active_max)
         keep = active
         if active.size + viol.size > active_max:
             order = np.argsort(-wa)[: max(active_max - viol.size, 1)]
@@ -349,7 +358,6 @@ def relax_cvxpy(blocks: Array, criterion: str = "D", scales: Array | None = None
     A = np.einsum("kri,krj->kij", blocks, blocks)
     if criterion == "A":
         A = A / scales[None, :, None] / scales[None, None, :]
-    iu = np.triu_indices(p)
     w = cp.Variable(N, nonneg=True)
     Aflat = A.reshape(N, p * p)
     Mexpr = cp.reshape(Aflat.T @ w, (p, p), order="C")
@@ -357,7 +365,6 @@ def relax_cvxpy(blocks: Array, criterion: str = "D", scales: Array | None = None
     obj = cp.Maximize(cp.log_det(Mexpr)) if criterion == "D" else cp.Minimize(cp.tr_inv(Mexpr))
     prob = cp.Problem(obj, [cp.sum(w) == 1])
     prob.solve(solver=solver)
-    del iu
     wv = np.maximum(np.asarray(w.value, dtype=float).ravel(), 0.0)
     wv /= wv.sum()
     val, smax, gap = _gap(blocks, wv, criterion, scales)
