@@ -201,13 +201,13 @@ def _round_start(Bn: Array, w: Array, k: int, crit: str, scales: Array,
 
 
 def _exact(Bn: Array, w: Array, k: int, crit: str, scales: Array, method: str,
-           rng: np.random.Generator, starts: int, max_swaps: int, pool_size: int
-           ) -> tuple[core.ExchangeOutcome, NDArray[np.int64]]:
+           rng: np.random.Generator, starts: int, max_swaps: int, pool_size: int,
+           where: str = "select") -> tuple[core.ExchangeOutcome, NDArray[np.int64]]:
     """The exact design of k distinct candidates for ``method``; returns (outcome, pool)."""
     N, r, p = Bn.shape
     if k > N:
-        raise InvalidInputError(f"The 'k' parameter must be at most the number of candidates ({N}). "
-                                f"Got {k} instead.")
+        raise InvalidInputError(f"The 'k' parameter of {where} must be an int <= the number of "
+                                f"candidates ({N}). Got {k} instead.")
     if method == "exchange" or N <= pool_size:
         pool = np.arange(N)
     else:
@@ -310,7 +310,7 @@ def select(blocks: Array | Sequence[Array], k: int, criterion: str = "D",
     out, pool = _exact(Bn, rel.weights, k, crit, sc, meth, rng, starts, max_swaps, pool_size)
     value = _value(C.information_matrix(B[out.indices]), crit, sc)
     eff = _efficiency(value, bounds, crit, p)
-    status, msg = _status(eff, out.hit_limit or not rel.converged and rel.iterations >= max_iter)
+    status, msg = _status(eff, out.hit_limit or (not rel.converged and rel.iterations >= max_iter))
     info = _info(N, rel, out, pool, fig, p, k)
     return SelectResult(indices=out.indices, weights=rel.weights, criterion=crit, value=value,
                         bounds=bounds, efficiency=eff, status=status, message=msg, method=meth,
@@ -323,6 +323,7 @@ def _info(N: int, rel: core.RelaxOutcome, out: core.ExchangeOutcome, pool: NDArr
         "n_candidates": int(N),
         "support": np.flatnonzero(rel.weights > 0),
         "relax_gap": rel.gap,
+        "iterations": {"newton": rel.iterations, "swaps": out.swaps},
         "relax_iterations": rel.iterations,
         "relax_converged": rel.converged,
         "swaps": out.swaps,
@@ -555,7 +556,7 @@ def continuous_design(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: 
     v_o, s_o, _, _ = _certify_box(jacn, lo, hi, q_c, Bn, rel.weights, o, sc, box_starts)
     fig[o] = (v_o, s_o)
     bounds = _bounds_from(fig, p, k, c)
-    out, pool = _exact(Bn, rel.weights, k, crit, sc, meth, rng, starts, max_swaps, pool_size)
+    out, pool = _exact(Bn, rel.weights, k, crit, sc, meth, rng, starts, max_swaps, pool_size, where)
     poses = q_c[out.indices]
     value = _value(C.information_matrix(jac(poses)), crit, sc)
     if polish:
@@ -567,7 +568,7 @@ def continuous_design(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: 
             if (v > value) if crit == "D" else (v < value):
                 poses, value = cand_q, v
     eff = _efficiency(value, bounds, crit, p)
-    status, msg = _status(eff, out.hit_limit)
+    status, msg = _status(eff, out.hit_limit or (not rel.converged and rel.iterations >= max_iter))
     info = _info(q_c.shape[0], rel, out, pool, fig, p, k)
     info.update(box_rounds=rounds_done, box_added=added, polished=bool(polish),
                 relax_gap_box=float((smax / (p if crit == "D" else val)) - 1.0))

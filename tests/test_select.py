@@ -151,3 +151,13 @@ def test_import_stays_cheap() -> None:
             "print(any(m in sys.modules for m in ('cvxpy', 'casadi', 'scipy.optimize')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_swap_cap_gives_user_limit(small) -> None:
+    B, sc = small
+    free = optdesign.select(B, 5, "D", method="exchange", seed=0, starts=3)
+    assert free.status != "user_limit"
+    assert free.info["swaps"] >= 2                      # the random start needs swaps
+    capped = optdesign.select(B, 5, "D", method="exchange", seed=0, starts=3, max_swaps=1)
+    assert capped.status == "user_limit"
+    assert capped.value <= free.value + 1e-12

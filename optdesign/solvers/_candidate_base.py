@@ -106,8 +106,9 @@ class CandidateMethod(Method):
             msg = (f"Converged; {problem.criterion}-efficiency {eff:.9f} against the {bounds.source} "
                    f"bound.")
         info = dict(sel.info)
-        info.update(n_poses=k, support=sel.info["support"], relaxation_bounds=sel.bounds,
-                    select_efficiency=sel.efficiency)
+        info.update(n_poses=k, select_efficiency=sel.efficiency,
+                    relaxation_bounds={"log_det_max": sel.bounds.log_det_max,
+                                       "a_min": sel.bounds.a_min, "source": sel.bounds.source})
         return Result(plan=plan, status=status, message=msg, method=self.name,
                       criterion=problem.criterion, evaluation=ev, bounds=bounds,
                       solve_time_s=sel.time_s, info=info)

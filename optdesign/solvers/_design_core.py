@@ -119,7 +119,7 @@ class RelaxOutcome:
     iterations : int
         Newton steps (numpy) or solver iterations (cvxpy).
     converged : bool
-        ``gap <= tol`` reached before the iteration cap.
+        The KW gap is within ``10 tol`` (numpy) or the solver reports optimal (cvxpy).
     """
 
     weights: Array
@@ -238,8 +238,8 @@ def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol:
     *all* candidates is then computed in one batched product and the most
     violating ones (``d_i > p``, resp. ``g_i > phi_A``) join the active set,
     until the KW gap over all candidates is below ``tol``. Cost per round:
-    O(N r p^2) for the check plus the small Newton solve, so 10^5 candidates
-    take well under a second for p ~ 12.
+    O(N r p^2) for the check plus the small Newton solve (10^5 candidates of
+    the 6-link planar arm, p = 12: a few seconds; see benchmarks/bench_select.py).
 
     Parameters
     ----------
@@ -297,7 +297,7 @@ def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol:
     wa = w[active] if w0 is not None and w[active].sum() > 0 else np.full(active.size, 1.0 / active.size)
     val, smax, gap = np.nan, np.inf, np.inf
     w_full = np.zeros(N)
-    for rnd in range(max_rounds):
+    for _ in range(max_rounds):
         wa = np.maximum(wa, 1e-3 / active.size)
         wa, it = _newton_barrier(blocks[active], wa, criterion, scales, tol * 0.5, mu0,
                                  max(max_iter - iters, 1))
