@@ -161,3 +161,31 @@ def test_swap_cap_gives_user_limit(small) -> None:
     capped = optdesign.select(B, 5, "D", method="exchange", seed=0, starts=3, max_swaps=1)
     assert capped.status == "user_limit"
     assert capped.value <= free.value + 1e-12
+
+
+def test_select_with_the_cvxpy_relaxation_matches_brute_force(small) -> None:
+    B, sc = small
+    res = optdesign.select(B, 4, "D", relax_solver="cvxpy", seed=0)
+    val, S = _brute(B, 4, "D", sc)
+    assert tuple(res.indices) == S and val <= res.bounds.log_det_max + 1e-9
+
+
+def test_narrow_limits_relaxation_bound_beats_hadamard() -> None:
+    """Under the paper's Rule 2 Hadamard's bound is not attainable; the relaxation bound is
+    tighter and still above every plan found by multistart local optimisation."""
+    from optdesign.select import _polish
+
+    m = PlanarModel([1.4, 1.1, 1.0, 0.8, 0.6, 0.4], np.radians([-30] * 6), np.radians([30] * 6),
+                    1e-4, name="narrow")
+    res = optdesign.design(m, poses=12, method="relax", seed=0, n_candidates=800, starts=3)
+    had = default_bounds(m, 12)
+    assert res.bounds.log_det_max < had.log_det_max - 1.0
+    assert res.bounds.source == "relaxation"
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        q = _polish(m.weighted_jacobian, m.lower, m.upper, m.random_poses(12, rng), "D", m.param_scales)
+        assert C.log_det(C.information_matrix(m.weighted_jacobian(q))) <= res.bounds.log_det_max
+    assert res.evaluation.d_efficiency > 0.95            # measured: 0.98
+    import json
+
+    json.dumps(res.to_dict())                           # info is JSON-ready
