@@ -13,22 +13,39 @@ in the same process:
 D-efficiencies are against the relaxation's certified bound (any k-subset of
 the candidates) and against Hadamard's bound (any k poses in the box).
 
-Run: ``python benchmarks/bench_select.py [--quick]``. On a shared machine,
-``OPENBLAS_NUM_THREADS=1`` avoids thread oversubscription in the
-mid-size dense solves (it is faster here by a wide margin).
+Run: ``python benchmarks/bench_select.py [--quick] [--blas-threads N]``.
+The matrices here are small (p = 12, Newton systems of a few hundred), where
+a multithreaded BLAS only adds overhead, and on a shared 2-core machine its
+threads spin against other processes (measured: 2x to 30x slower and
+erratic). So the script pins BLAS to one thread unless told otherwise
+(``--blas-threads 0`` keeps the library default, or whatever
+``OPENBLAS_NUM_THREADS`` says).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
-import numpy as np
 
-import optdesign
-from optdesign import criteria as C
-from optdesign.evaluation import default_bounds
+def _pin_blas_threads(argv: list[str]) -> None:
+    """Set OPENBLAS_NUM_THREADS before numpy loads (it is read once, at load time)."""
+    n = "1"
+    if "--blas-threads" in argv:
+        n = argv[argv.index("--blas-threads") + 1]
+    if n != "0" and "OPENBLAS_NUM_THREADS" not in os.environ:
+        os.environ["OPENBLAS_NUM_THREADS"] = n
+
+
+_pin_blas_threads(sys.argv)
+
+import numpy as np  # noqa: E402
+
+import optdesign  # noqa: E402
+from optdesign import criteria as C  # noqa: E402
+from optdesign.evaluation import default_bounds  # noqa: E402
 
 
 def greedy_baseline(B: np.ndarray, k: int) -> np.ndarray:
@@ -55,6 +72,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="skip N = 1e5")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--blas-threads", default="1",
+                    help="BLAS threads (default 1; 0 = library default)")
     args = ap.parse_args()
     model = optdesign.load_example("paper-6dof")
     p = model.n_params
