@@ -413,6 +413,20 @@ def _inverse(M: Array) -> Array | None:
     return None if Li is None else Li.T @ Li
 
 
+def _small_logdet(S: Array) -> tuple[NDArray[np.bool_], Array]:
+    """(positive, log det) of a stack of small matrices; closed forms for 1 x 1 and 2 x 2."""
+    r = S.shape[-1]
+    if r == 1:
+        det = S[..., 0, 0]
+    elif r == 2:
+        det = S[..., 0, 0] * S[..., 1, 1] - S[..., 0, 1] * S[..., 1, 0]
+    else:
+        sgn, ld = np.linalg.slogdet(S)
+        return sgn > 0, ld
+    ok = det > 0
+    return ok, np.log(np.where(ok, det, 1.0))
+
+
 def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion: str,
                 scales: Array, cand: NDArray[np.int64] | None = None) -> Array:
     """Change of the criterion for every swap (remove ``design[j]``, add ``cand[i]``): (k, len(cand)).
@@ -420,7 +434,9 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
     With ``U = [B_i^T, B_j^T]`` (p, 2r), ``D = diag(I_r, -I_r)`` and
     ``G = U^T M^-1 U``, the swap gives ``M' = M + U D U^T`` and
 
-    * D: ``log det M' - log det M = log det(I + D G)`` (matrix determinant lemma);
+    * D: ``log det M' - log det M = log det(I + D G)`` (matrix determinant lemma),
+      evaluated through its Schur complement ``det(I - Q_j) det(I + Q_i + R (I - Q_j)^-1 R^T)``
+      with ``Q_i = B_i M^-1 B_i^T``, ``R = B_i M^-1 B_j^T`` (r x r work per pair);
     * A: ``phi_A(M') - phi_A(M) = -trace((I + D G)^-1 D U^T W U)``, ``W = M^-1 S^2 M^-1``
       (Sherman-Morrison-Woodbury).
 
@@ -436,6 +452,9 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
         W = Minv @ (scales[:, None] ** 2 * Minv)
         BWd = Bd @ W
         Td = np.einsum("jap,jbp->jab", BWd, Bd)
+    else:
+        rem_ok, ld_rem = _small_logdet(np.eye(r) - Qd)
+        P_rem = np.linalg.inv(np.where(rem_ok[:, None, None], np.eye(r) - Qd, np.eye(r)))
     sign = np.concatenate([np.ones(r), -np.ones(r)])
     out = np.empty((k, cand.size))
     I2 = np.eye(2 * r)
@@ -445,32 +464,36 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
         Bc = blocks[idx]                                       # (c, r, p)
         Fc = Bc @ Minv
         Qc = np.einsum("iap,ibp->iab", Fc, Bc)                 # (c, r, r)
-        R = np.einsum("iap,jbp->jiab", Fc, Bd)                 # (k, c, r, r) = B_i M^-1 B_j^T
         c = idx.size
+        R = (Fc.reshape(c * r, p) @ Bd.reshape(k * r, p).T).reshape(c, r, k, r).transpose(2, 0, 1, 3)
+        # R[j, i] = B_i M^-1 B_j^T, (k, c, r, r)
+        if criterion == "D":
+            # Schur complement of the 2r x 2r determinant: remove j, then add i,
+            # det(I - Q_j) det(I + Q_i + R (I - Q_j)^-1 R^T) -- only r x r work per pair.
+            S = np.eye(r) + Qc[None] + np.einsum("jiab,jbc,jidc->jiad", R, P_rem, R, optimize=True)
+            ok, ld = _small_logdet(S)
+            out[:, s:s + step] = np.where(ok & rem_ok[:, None], ld + ld_rem[:, None], -np.inf)
+            continue
         G = np.empty((k, c, 2 * r, 2 * r))
         G[:, :, :r, :r] = Qc[None]
         G[:, :, :r, r:] = R
         G[:, :, r:, :r] = np.swapaxes(R, -1, -2)
         G[:, :, r:, r:] = Qd[:, None]
         E = I2 + sign[:, None] * G
-        if criterion == "D":
-            sgn, ld = np.linalg.slogdet(E)
-            out[:, s:s + step] = np.where(sgn > 0, ld, -np.inf)
-        else:
-            BWc = Bc @ W
-            Tc = np.einsum("iap,ibp->iab", BWc, Bc)
-            Tx = np.einsum("iap,jbp->jiab", BWc, Bd)
-            H = np.empty_like(G)
-            H[:, :, :r, :r] = Tc[None]
-            H[:, :, :r, r:] = Tx
-            H[:, :, r:, :r] = np.swapaxes(Tx, -1, -2)
-            H[:, :, r:, r:] = Td[:, None]
-            sgn, _ = np.linalg.slogdet(E)
-            ok = sgn > 0
-            Eok = np.where(ok[..., None, None], E, I2)
-            X = np.linalg.solve(Eok, sign[:, None] * H)
-            delta = -np.trace(X, axis1=-2, axis2=-1)
-            out[:, s:s + step] = np.where(ok, delta, np.inf)
+        BWc = Bc @ W
+        Tc = np.einsum("iap,ibp->iab", BWc, Bc)
+        Tx = np.einsum("iap,jbp->jiab", BWc, Bd)
+        H = np.empty_like(G)
+        H[:, :, :r, :r] = Tc[None]
+        H[:, :, :r, r:] = Tx
+        H[:, :, r:, :r] = np.swapaxes(Tx, -1, -2)
+        H[:, :, r:, r:] = Td[:, None]
+        sgn, _ = np.linalg.slogdet(E)
+        ok = sgn > 0
+        Eok = np.where(ok[..., None, None], E, I2)
+        X = np.linalg.solve(Eok, sign[:, None] * H)
+        delta = -np.trace(X, axis1=-2, axis2=-1)
+        out[:, s:s + step] = np.where(ok, delta, np.inf)
     return out
 
 
@@ -538,33 +561,65 @@ class ExchangeOutcome:
     designs: tuple[NDArray[np.int64], ...] = ()
 
 
+def _addition_gain(blocks: Array, Minv: Array, criterion: str, scales: Array) -> Array:
+    """Improvement from *adding* each block: ``log det(I + Q_i)`` (D) or
+    ``trace((I + Q_i)^-1 B_i W B_i^T)`` (A), ``Q_i = B_i M^-1 B_i^T``.
+
+    Since removing a block never helps (``M + A_i - A_j <= M + A_i``), this bounds the
+    improvement of every swap that brings block i in: exchange uses it to skip candidates.
+    """
+    r = blocks.shape[1]
+    F = blocks @ Minv
+    Q = np.einsum("iap,ibp->iab", F, blocks) + np.eye(r)
+    if criterion == "D":
+        return np.linalg.slogdet(Q)[1]
+    W = Minv @ (scales[:, None] ** 2 * Minv)
+    T = np.einsum("iap,ibp->iab", blocks @ W, blocks)
+    return np.trace(np.linalg.solve(Q, T), axis1=-2, axis2=-1)
+
+
 def _exchange_one(blocks: Array, design: NDArray[np.int64], criterion: str, scales: Array,
-                  ridge: float, pool: NDArray[np.int64], max_swaps: int, tol: float
-                  ) -> tuple[NDArray[np.int64], int, bool]:
-    """Best-pair Fedorov exchange from one start; returns (design, swaps, hit_limit)."""
+                  ridge: float, pool: NDArray[np.int64], max_swaps: int, tol: float,
+                  first: int = 64) -> tuple[NDArray[np.int64], int, bool]:
+    """Best-pair Fedorov exchange from one start; returns (design, swaps, hit_limit).
+
+    Each step scores the ``first`` candidates with the largest addition gain
+    (:func:`_addition_gain`), then only the others whose addition gain exceeds the
+    best swap found so far: the same best pair as scoring every candidate, at a
+    fraction of the cost.
+    """
     N, r, p = blocks.shape
     design = design.copy()
     swaps = 0
     in_design = np.zeros(N, dtype=bool)
     in_design[design] = True
     M = C.information_matrix(blocks[design]) + ridge * np.eye(p)
+    sign = 1.0 if criterion == "D" else -1.0          # improvement = sign * score
     while swaps < max_swaps:
         Minv = _inverse(M)
         if Minv is None:
             return design, swaps, False
-        sc = swap_scores(blocks, design, Minv, criterion, scales, pool)
-        sc[:, in_design[pool]] = -np.inf if criterion == "D" else np.inf
-        if criterion == "D":
-            j, i = np.unravel_index(int(np.argmax(sc)), sc.shape)
-            improve = sc[j, i]
-            ok = improve > tol
-        else:
-            j, i = np.unravel_index(int(np.argmin(sc)), sc.shape)
-            improve = -sc[j, i]
-            ok = improve > tol * C.a_value(M, scales)
-        if not ok:
+        ub = _addition_gain(blocks[pool], Minv, criterion, scales)
+        ub[in_design[pool]] = -np.inf
+        order = np.argsort(-ub, kind="stable")
+        order = order[np.isfinite(ub[order])]
+        head = order[:first]
+        imp = sign * swap_scores(blocks, design, Minv, criterion, scales, pool[head])
+        best = float(np.max(imp)) if imp.size else -np.inf
+        rest = order[first:]
+        rest = rest[ub[rest] > best]
+        if rest.size:
+            imp = np.concatenate([imp, sign * swap_scores(blocks, design, Minv, criterion, scales,
+                                                          pool[rest])], axis=1)
+            head = np.concatenate([head, rest])
+        if imp.size == 0:
             return design, swaps, False
-        out, new = design[j], pool[i]
+        imp = np.where(np.isnan(imp), -np.inf, imp)
+        j, c = np.unravel_index(int(np.argmax(imp)), imp.shape)
+        thresh = tol if criterion == "D" else tol * C.a_value(M, scales)
+        if not imp[j, c] > thresh:
+            return design, swaps, False
+        out, new = design[j], pool[head[c]]
         M = M + blocks[new].T @ blocks[new] - blocks[out].T @ blocks[out]
         in_design[out], in_design[new] = False, True
         design[j] = new
