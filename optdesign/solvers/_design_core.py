@@ -427,6 +427,24 @@ def _small_logdet(S: Array) -> tuple[NDArray[np.bool_], Array]:
     return ok, np.log(np.where(ok, det, 1.0))
 
 
+def _small_trace_solve(A: Array, T: Array) -> tuple[NDArray[np.bool_], Array]:
+    """(A positive definite, ``trace(A^-1 T)``) for stacks of small matrices; closed form for r <= 2."""
+    r = A.shape[-1]
+    if r == 1:
+        det = A[..., 0, 0]
+        ok = det > 0
+        return ok, T[..., 0, 0] / np.where(ok, det, 1.0)
+    if r == 2:
+        det = A[..., 0, 0] * A[..., 1, 1] - A[..., 0, 1] * A[..., 1, 0]
+        ok = (det > 0) & (A[..., 0, 0] > 0)
+        adj_t = (A[..., 1, 1] * T[..., 0, 0] - A[..., 0, 1] * T[..., 1, 0]
+                 - A[..., 1, 0] * T[..., 0, 1] + A[..., 0, 0] * T[..., 1, 1])
+        return ok, adj_t / np.where(ok, det, 1.0)
+    ok = np.linalg.eigvalsh(A)[..., 0] > 0
+    X = np.linalg.solve(np.where(ok[..., None, None], A, np.eye(r)), T)
+    return ok, np.trace(X, axis1=-2, axis2=-1)
+
+
 def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion: str,
                 scales: Array, cand: NDArray[np.int64] | None = None) -> Array:
     """Change of the criterion for every swap (remove ``design[j]``, add ``cand[i]``): (k, len(cand)).
@@ -438,7 +456,8 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
       evaluated through its Schur complement ``det(I - Q_j) det(I + Q_i + R (I - Q_j)^-1 R^T)``
       with ``Q_i = B_i M^-1 B_i^T``, ``R = B_i M^-1 B_j^T`` (r x r work per pair);
     * A: ``phi_A(M') - phi_A(M) = -trace((I + D G)^-1 D U^T W U)``, ``W = M^-1 S^2 M^-1``
-      (Sherman-Morrison-Woodbury).
+      (Sherman-Morrison-Woodbury), evaluated as removal of j then addition of i
+      (see the comments in the code), again r x r work per pair.
 
     Swaps that make M' singular score ``-inf`` (D) or ``+inf`` (A).
     """
@@ -448,16 +467,15 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
     k = design.size
     Fd = Bd @ Minv                                             # B_j M^-1
     Qd = np.einsum("jap,jbp->jab", Fd, Bd)                     # (k, r, r)
+    rem_ok, ld_rem = _small_logdet(np.eye(r) - Qd)
+    P_rem = np.linalg.inv(np.where(rem_ok[:, None, None], np.eye(r) - Qd, np.eye(r)))
     if criterion == "A":
         W = Minv @ (scales[:, None] ** 2 * Minv)
         BWd = Bd @ W
         Td = np.einsum("jap,jbp->jab", BWd, Bd)
-    else:
-        rem_ok, ld_rem = _small_logdet(np.eye(r) - Qd)
-        P_rem = np.linalg.inv(np.where(rem_ok[:, None, None], np.eye(r) - Qd, np.eye(r)))
-    sign = np.concatenate([np.ones(r), -np.ones(r)])
+        # Removing j first: phi_A(M - A_j) = phi_A(M) + trace((I - Q_j)^-1 T_j).
+        rem_gain = np.einsum("jab,jba->j", P_rem, Td)
     out = np.empty((k, cand.size))
-    I2 = np.eye(2 * r)
     step = max(1, 400000 // (k * r * r * 4))
     for s in range(0, cand.size, step):
         idx = cand[s:s + step]
@@ -474,26 +492,21 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
             ok, ld = _small_logdet(S)
             out[:, s:s + step] = np.where(ok & rem_ok[:, None], ld + ld_rem[:, None], -np.inf)
             continue
-        G = np.empty((k, c, 2 * r, 2 * r))
-        G[:, :, :r, :r] = Qc[None]
-        G[:, :, :r, r:] = R
-        G[:, :, r:, :r] = np.swapaxes(R, -1, -2)
-        G[:, :, r:, r:] = Qd[:, None]
-        E = I2 + sign[:, None] * G
+        # A: remove j (Woodbury: M_-j^-1 = M^-1 + V P V^T, V = M^-1 B_j^T, P = (I - Q_j)^-1),
+        # then add i: the decrease is trace((I + Q'_i)^-1 T'_i) with
+        # Q'_i = Q_i + R P R^T and T'_i = B_i W_-j B_i^T = T_i + X P R^T + R P X^T + R P T_j P R^T,
+        # X = B_i W B_j^T -- again r x r work per pair.
         BWc = Bc @ W
         Tc = np.einsum("iap,ibp->iab", BWc, Bc)
-        Tx = np.einsum("iap,jbp->jiab", BWc, Bd)
-        H = np.empty_like(G)
-        H[:, :, :r, :r] = Tc[None]
-        H[:, :, :r, r:] = Tx
-        H[:, :, r:, :r] = np.swapaxes(Tx, -1, -2)
-        H[:, :, r:, r:] = Td[:, None]
-        sgn, _ = np.linalg.slogdet(E)
-        ok = sgn > 0
-        Eok = np.where(ok[..., None, None], E, I2)
-        X = np.linalg.solve(Eok, sign[:, None] * H)
-        delta = -np.trace(X, axis1=-2, axis2=-1)
-        out[:, s:s + step] = np.where(ok, delta, np.inf)
+        X = (BWc.reshape(c * r, p) @ Bd.reshape(k * r, p).T).reshape(c, r, k, r).transpose(2, 0, 1, 3)
+        RP = np.einsum("jiab,jbc->jiac", R, P_rem)
+        Qn = np.eye(r) + Qc[None] + np.einsum("jiac,jidc->jiad", RP, R)
+        XPR = np.einsum("jiab,jbc,jidc->jiad", X, P_rem, R, optimize=True)
+        RPT = np.einsum("jiac,jcd->jiad", RP, Td)
+        Tn = Tc[None] + XPR + np.swapaxes(XPR, -1, -2) + np.einsum("jiad,jied->jiae", RPT, RP)
+        ok, dec = _small_trace_solve(Qn, Tn)
+        delta = rem_gain[:, None] - dec
+        out[:, s:s + step] = np.where(ok & rem_ok[:, None], delta, np.inf)
     return out
 
 
