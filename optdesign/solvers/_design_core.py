@@ -297,6 +297,7 @@ def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol:
     wa = w[active] if w0 is not None and w[active].sum() > 0 else np.full(active.size, 1.0 / active.size)
     val, smax, gap = np.nan, np.inf, np.inf
     w_full = np.zeros(N)
+    best_gap, stall = np.inf, 0
     for _ in range(max_rounds):
         wa = np.maximum(wa, 1e-3 / active.size)
         wa, it = _newton_barrier(blocks[active], wa, criterion, scales, tol * 0.5, mu0,
@@ -315,6 +316,14 @@ def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol:
         gap = smax / ref - 1.0
         if gap <= tol or iters >= max_iter or N == active.size:
             break
+        # On a large optimal face (e.g. when Hadamard's bound is attainable) the columns can
+        # cycle near the optimum: stop after 3 rounds without halving the best gap.
+        if gap < 0.5 * best_gap:
+            best_gap, stall = gap, 0
+        else:
+            stall += 1
+            if stall >= 3:
+                break
         viol = np.flatnonzero(s > ref * (1 + tol))
         viol = viol[np.argsort(-s[viol])][:ref_add]
         viol = np.setdiff1d(viol, active)
