@@ -11,13 +11,16 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ._validation import check_choice, check_int, readonly
 from .errors import InvalidInputError
+
+if TYPE_CHECKING:
+    from .models import KinematicModel
 
 __all__ = ["Candidates", "KINDS", "grid_poses", "vertex_poses", "random_box_poses", "box_poses",
            "make_candidates"]
@@ -164,7 +167,7 @@ def box_poses(lower: Array, upper: Array, n_candidates: int = 2000,
     return q[first], np.concatenate(labels)[first]
 
 
-def make_candidates(model, n_candidates: int = 2000, kinds: Sequence[str] = KINDS,  # noqa: ANN001
+def make_candidates(model: KinematicModel, n_candidates: int = 2000, kinds: Sequence[str] = KINDS,
                     seed: int | np.random.Generator | None = None,
                     jac_fn: Callable[[Array], Array] | None = None) -> Candidates:
     """Candidate poses within a model's joint limits and their weighted blocks.
