@@ -189,3 +189,25 @@ def test_narrow_limits_relaxation_bound_beats_hadamard() -> None:
     import json
 
     json.dumps(res.to_dict())                           # info is JSON-ready
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 10_000), r=st.integers(1, 2), p=st.integers(2, 4),
+       crit=st.sampled_from(["D", "A"]))
+def test_certificate_never_below_the_brute_force_optimum(seed: int, r: int, p: int, crit: str) -> None:
+    rng = np.random.default_rng(seed)
+    N = 9
+    B = rng.normal(size=(N, r, p)) * rng.uniform(0.1, 3.0, size=(N, 1, 1))
+    k = -(-p // r) + int(rng.integers(0, 2))
+    sc = rng.uniform(0.5, 2.0, size=p)
+    res = optdesign.select(B, k, crit, scales=sc, seed=seed % 7)
+    val, _ = _brute(B, k, crit, sc)
+    if crit == "D":
+        assert val <= res.bounds.log_det_max + 1e-9 and res.value <= val + 1e-9
+    else:
+        assert val >= res.bounds.a_min * (1 - 1e-9) and res.value >= val * (1 - 1e-9)
+    assert res.efficiency <= 1 + 1e-9
