@@ -17,9 +17,10 @@ Run: ``python benchmarks/bench_select.py [--quick] [--blas-threads N]``.
 The matrices here are small (p = 12, Newton systems of a few hundred), where
 a multithreaded BLAS only adds overhead, and on a shared 2-core machine its
 threads spin against other processes (measured: 2x to 30x slower and
-erratic). So the script pins BLAS to one thread unless told otherwise
-(``--blas-threads 0`` keeps the library default, or whatever
-``OPENBLAS_NUM_THREADS`` says).
+erratic). ``select`` itself runs with one BLAS thread (threadpoolctl); the
+script pins the whole process, so the greedy baseline gets the same
+(``--blas-threads 0`` keeps the library default for the baseline, or
+whatever ``OPENBLAS_NUM_THREADS`` says).
 """
 
 from __future__ import annotations

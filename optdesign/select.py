@@ -242,6 +242,7 @@ def _relax(Bn: Array, crit: str, scales: Array, solver: str, tol: float, max_ite
     return core.relax(Bn, crit, scales, tol=tol, max_iter=max_iter, w0=w0)
 
 
+@core.with_single_blas_thread
 def select(blocks: Array | Sequence[Array], k: int, criterion: str = "D",
            scales: Array | None = None, method: str = "auto", seed: int | None = None, *,
            starts: int = 8, relax_solver: str = "numpy", tol: float = 1e-9,
@@ -514,6 +515,7 @@ def _certify_box(jacn: Callable[[Array], Array], lower: Array, upper: Array, q_c
     return val, float(max(s.max(), s_loc.max())), q_loc, s_loc
 
 
+@core.with_single_blas_thread
 def continuous_design(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: Array, B: Array,
                       k: int, crit: str, sc: Array, meth: str, rng: np.random.Generator, *,
                       box_rounds: int = 3, box_starts: int = 8, polish: bool = True,
@@ -577,6 +579,7 @@ def continuous_design(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: 
                         time_s=time.perf_counter() - t0, poses=poses, candidates=q_c, info=info)
 
 
+@core.with_single_blas_thread
 def select_continuous(jac_fn: Callable[[Array], Array], lower: Array, upper: Array, k: int,
                       criterion: str = "D", scales: Array | None = None, method: str = "auto",
                       seed: int | None = None, *, n_candidates: int = 2000,

@@ -39,18 +39,52 @@ caller's units by the public functions in :mod:`optdesign.select`.
 
 from __future__ import annotations
 
+import functools
+from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any, Callable, Iterator, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .. import criteria as C
 
-__all__ = ["normalise", "sensitivity", "criterion_value", "relax", "relax_cvxpy", "RelaxOutcome",
+__all__ = ["single_blas_thread", "with_single_blas_thread", "normalise", "sensitivity", "criterion_value", "relax", "relax_cvxpy", "RelaxOutcome",
            "kw_bounds", "efficient_rounding", "exchange", "ExchangeOutcome", "greedy",
            "swap_scores"]
 
 Array = NDArray[np.float64]
+
+
+# -- threads ------------------------------------------------------------------------------------
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+@contextmanager
+def single_blas_thread() -> Iterator[None]:
+    """Run the enclosed block numerics with one BLAS thread (threadpoolctl, when installed).
+
+    Every product here is small (p ~ 10-50, Newton systems of a few hundred), where BLAS
+    threads only add overhead; on a busy or shared machine (or under pytest-xdist) they
+    spin against other processes and made the same calls 10-100x slower (measured on
+    2 cores). Without threadpoolctl this does nothing.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional speed-up
+        yield
+        return
+    with threadpool_limits(1, user_api="blas"):
+        yield
+
+
+def with_single_blas_thread(fn: F) -> F:
+    """Decorator form of :func:`single_blas_thread`."""
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        with single_blas_thread():
+            return fn(*args, **kwargs)
+    return wrapper  # type: ignore[return-value]
 
 
 # -- small helpers --------------------------------------------------------------------------------
@@ -228,6 +262,7 @@ def _newton_barrier(B: Array, w0: Array, criterion: str, scales: Array, tol: flo
     return w, it
 
 
+@with_single_blas_thread
 def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol: float = 1e-9,
           max_iter: int = 2000, w0: Array | None = None, active_max: int | None = None,
           max_rounds: int = 30) -> RelaxOutcome:
@@ -353,6 +388,7 @@ def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol:
     return RelaxOutcome(w_full, val, smax, gap, iters, bool(gap <= max(tol, 1e-12) * 10))
 
 
+@with_single_blas_thread
 def relax_cvxpy(blocks: Array, criterion: str = "D", scales: Array | None = None,
                 solver: str = "CLARABEL") -> RelaxOutcome:
     """The approximate design by conic programming (cvxpy + Clarabel).
@@ -649,6 +685,7 @@ def _exchange_one(blocks: Array, design: NDArray[np.int64], criterion: str, scal
     return design, swaps, True
 
 
+@with_single_blas_thread
 def exchange(blocks: Array, k: int, criterion: str = "D", scales: Array | None = None,
              starts: int = 5, rng: np.random.Generator | None = None,
              init: list[NDArray[np.int64]] | None = None, pool: NDArray[np.int64] | None = None,
