@@ -82,6 +82,10 @@ def main() -> None:
     sizes = [(1000, k) for k in (12, 20, 30)] + [(10_000, 12), (10_000, 30)]
     if not args.quick:
         sizes += [(100_000, 12), (100_000, 30)]
+    # Warm-up: the first call pays for importing scipy.linalg; keep it out of the figures.
+    warm = model.weighted_jacobian(model.random_poses(50, np.random.default_rng(1)))
+    optdesign.select(warm, 12, "D", method="relax", seed=0)
+    greedy_baseline(warm, 12)
     cache: dict[int, np.ndarray] = {}
     for N, k in sizes:
         if N not in cache:
