@@ -65,9 +65,9 @@ def design(robot: KinematicModel | str | Path, poses: int | None = None, method:
         need = -(-model.n_params // model.n_meas)
         if poses < need:  # fewer measurements than parameters: no plan can identify them
             raise NotIdentifiableError(
-                f"The 'poses' parameter of design must be an int >= {need} for {model.name!r} "
-                f"({model.n_params} parameters, {model.n_meas} measured coordinates per pose). "
-                f"Got {poses} instead.")
+                f"Too few poses to identify the parameters of {model.name!r}: the 'poses' parameter "
+                f"of design must be an int >= {need} ({model.n_params} parameters, {model.n_meas} "
+                f"measured coordinates per pose). Got {poses} instead.")
     criterion = check_choice(str(criterion).upper(), "criterion", "design", CRITERIA)
     if seed is not None:
         seed = check_int(seed, "seed", "design", minimum=0)
