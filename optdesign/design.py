@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ._threads import single_blas_thread
 from ._validation import check_choice, check_int
 from .errors import InvalidInputError, NotIdentifiableError
 from .models import KinematicModel
@@ -81,7 +82,8 @@ def design(robot: KinematicModel | str | Path, poses: int | None = None, method:
                                 f"it supports {', '.join(backend.criteria)}.")
     problem = Problem(model=model, poses=poses, criterion=criterion, seed=seed, options=dict(options))
     t0 = time.perf_counter()
-    res = backend.solve(problem)
+    with single_blas_thread():
+        res = backend.solve(problem)
     if res.solve_time_s == 0.0:
         from dataclasses import replace
 

@@ -56,35 +56,8 @@ __all__ = ["single_blas_thread", "with_single_blas_thread", "normalise", "sensit
 Array = NDArray[np.float64]
 
 
-# -- threads ------------------------------------------------------------------------------------
-F = TypeVar("F", bound=Callable[..., Any])
-
-
-@contextmanager
-def single_blas_thread() -> Iterator[None]:
-    """Run the enclosed block numerics with one BLAS thread (threadpoolctl, when installed).
-
-    Every product here is small (p ~ 10-50, Newton systems of a few hundred), where BLAS
-    threads only add overhead; on a busy or shared machine (or under pytest-xdist) they
-    spin against other processes and made the same calls 10-100x slower (measured on
-    2 cores). Without threadpoolctl this does nothing.
-    """
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - optional speed-up
-        yield
-        return
-    with threadpool_limits(1, user_api="blas"):
-        yield
-
-
-def with_single_blas_thread(fn: F) -> F:
-    """Decorator form of :func:`single_blas_thread`."""
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        with single_blas_thread():
-            return fn(*args, **kwargs)
-    return wrapper  # type: ignore[return-value]
+# -- threads: one BLAS thread for block numerics (see optdesign._threads) ----------------------
+from .._threads import single_blas_thread, with_single_blas_thread  # noqa: E402
 
 
 # -- small helpers --------------------------------------------------------------------------------
