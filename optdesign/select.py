@@ -107,6 +107,13 @@ class SelectResult:
         """Number of points chosen."""
         return int(self.indices.size)
 
+    def __repr__(self) -> str:
+        # The weights hold one entry per candidate (10^5 of them): show the figures instead.
+        return (f"SelectResult(k={self.k}, criterion={self.criterion!r}, status={self.status!r}, "
+                f"efficiency={self.efficiency:.6f}, indices={self.indices.tolist()}, "
+                f"support={int(np.count_nonzero(self.weights > 0))} of {self.weights.size}, "
+                f"method={self.method!r}, time_s={self.time_s:.3f})")
+
 
 # -- validation --------------------------------------------------------------------------------
 def _check_blocks(blocks: Any, where: str) -> Array:
