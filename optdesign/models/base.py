@@ -19,10 +19,33 @@ from numpy.typing import NDArray
 
 from ..errors import PlanError
 
-__all__ = ["KinematicModel", "LIMIT_TOL"]
+__all__ = ["KinematicModel", "LIMIT_TOL", "check_limits"]
 
 #: Tolerance (radians or metres) when checking that a pose is inside the joint limits.
 LIMIT_TOL = 1e-9
+
+
+def check_limits(lower: Any, upper: Any, joint_names: tuple[str, ...], joint_types: tuple[str, ...],
+                 where: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Joint limits as flat float arrays, checked: one pair per joint, finite, lower <= upper."""
+    from ..errors import RobotFileError
+
+    n = len(joint_names)
+    lo = np.asarray(lower, dtype=float).reshape(-1)
+    hi = np.asarray(upper, dtype=float).reshape(-1)
+    if lo.size != n or hi.size != n:
+        raise RobotFileError(f"{where}: {n} joints but {lo.size} joint limits; "
+                             "give one [lower, upper] pair per joint.")
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise RobotFileError(f"{where}: joint limits must be finite numbers.")
+    bad = np.flatnonzero(lo > hi)
+    if bad.size:
+        j = bad[0]
+        rev = joint_types[j] == "revolute"
+        f, unit = (np.degrees, "deg") if rev else ((lambda v: v), "m")
+        raise RobotFileError(f"{where}: lower joint limit above upper for joint {joint_names[j]} "
+                             f"({f(lo[j]):.6g} {unit} > {f(hi[j]):.6g} {unit}).")
+    return lo, hi
 
 
 class KinematicModel(ABC):

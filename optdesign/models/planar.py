@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from .._validation import readonly
 from ..criteria import eq4_residual
 from ..errors import RobotFileError
-from .base import KinematicModel
+from .base import KinematicModel, check_limits
 
 __all__ = ["PlanarModel"]
 
@@ -74,29 +74,18 @@ class PlanarModel(KinematicModel):
     def __post_init__(self) -> None:
         lengths = np.asarray(self.link_lengths, dtype=float)
         n = lengths.size
-        lo = np.asarray(self.lower, dtype=float).reshape(-1)
-        hi = np.asarray(self.upper, dtype=float).reshape(-1)
         where = f"robot {self.name!r}"
         if lengths.ndim != 1 or n < 1:
             raise RobotFileError(f"{where}: link lengths must be a non-empty list of numbers.")
         if not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
             raise RobotFileError(f"{where}: link lengths must be finite and > 0; got {lengths.tolist()}.")
-        if lo.size != n or hi.size != n:
-            raise RobotFileError(f"{where}: {n} link lengths but {lo.size} joint limits; "
-                                 "give one [lower, upper] pair per joint.")
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-            raise RobotFileError(f"{where}: joint limits must be finite numbers.")
-        bad = np.flatnonzero(lo > hi)
-        if bad.size:
-            j = bad[0]
-            raise RobotFileError(f"{where}: lower joint limit above upper for joint {j + 1} "
-                                 f"({np.degrees(lo[j]):.6g} deg > {np.degrees(hi[j]):.6g} deg).")
-        sigma = float(self.noise_std_m)
-        if not np.isfinite(sigma) or sigma <= 0:
-            raise RobotFileError(f"{where}: noise_std_m must be a finite number > 0; got {self.noise_std_m!r}.")
         names = tuple(self.joint_names) or tuple(f"q{i + 1}" for i in range(n))
         if len(names) != n or len(set(names)) != n:
             raise RobotFileError(f"{where}: need {n} distinct joint names; got {list(names)}.")
+        lo, hi = check_limits(self.lower, self.upper, names, ("revolute",) * n, where)
+        sigma = float(self.noise_std_m)
+        if not np.isfinite(sigma) or sigma <= 0:
+            raise RobotFileError(f"{where}: noise_std_m must be a finite number > 0; got {self.noise_std_m!r}.")
         set_ = object.__setattr__
         set_(self, "link_lengths", readonly(lengths))
         set_(self, "lower", readonly(lo))

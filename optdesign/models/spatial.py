@@ -58,7 +58,7 @@ from numpy.typing import NDArray
 
 from .._validation import readonly
 from ..errors import InvalidInputError, RobotFileError
-from .base import KinematicModel
+from .base import KinematicModel, check_limits
 
 __all__ = ["Op", "SerialModel", "forward", "rot_matrix", "trans_matrix", "rpy_matrix",
            "frame_ops", "perturbation_ops", "rotvec_from_matrix", "NUMPY", "casadi_backend"]
@@ -352,20 +352,11 @@ class SerialModel(KinematicModel):
         set_ = object.__setattr__
         where = f"robot {self.name!r}"
         n = len(self.joint_names)
-        lo = np.asarray(self.lower, dtype=float).reshape(-1)
-        hi = np.asarray(self.upper, dtype=float).reshape(-1)
-        if len(self.joint_types) != n or lo.size != n or hi.size != n:
-            raise RobotFileError(f"{where}: {n} joints but {len(self.joint_types)} joint types and "
-                                 f"{lo.size} joint limits.")
+        if len(self.joint_types) != n:
+            raise RobotFileError(f"{where}: {n} joints but {len(self.joint_types)} joint types.")
         if len(set(self.joint_names)) != n:
             raise RobotFileError(f"{where}: joint names must be distinct; got {list(self.joint_names)}.")
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-            raise RobotFileError(f"{where}: joint limits must be finite numbers.")
-        bad = np.flatnonzero(lo > hi)
-        if bad.size:
-            j = bad[0]
-            raise RobotFileError(f"{where}: lower joint limit above upper for joint {self.joint_names[j]} "
-                                 f"({lo[j]:.6g} > {hi[j]:.6g}).")
+        lo, hi = check_limits(self.lower, self.upper, tuple(self.joint_names), tuple(self.joint_types), where)
         if self.measurement not in ("position", "pose"):
             raise RobotFileError(f"{where}: measurement kind must be 'position' or 'pose'; "
                                  f"got {self.measurement!r}.")
