@@ -1,0 +1,178 @@
+"""The ``auto`` strategy: the provably optimal pattern when there is one, else exchange + NLP.
+
+1. The seed paper's geometric patterns (planar chains): when a pattern satisfies
+   eq. (4) inside the joint limits with the requested number of poses, its
+   information matrix is diagonal, so it reaches Hadamard's bound for D *and*
+   for A (``(M^-1)_ii >= 1/M_ii`` holds with equality for a diagonal M): the
+   plan is returned at once, status ``optimal``.
+2. Otherwise (Rule 2, another pose count, or a non-planar robot) the
+   candidate methods run (``exchange`` and ``relax``, when they are in this
+   build), and IPOPT polishes every plan they give, together with the
+   patterns' Rule-2 plan. Under Rule 2 the optimum puts the narrow joints at
+   their limits, which makes the problem combinatorial over limit vertices:
+   the exchange searches those combinations, the NLP then moves the wide
+   joints (and any narrow joint that should leave its limit) continuously.
+3. The best plan wins and is certified against the tightest bound known
+   (Hadamard, the relaxation's bound). ``info`` names the sub-method that
+   produced the winner and every sub-method's value and time.
+
+Sub-methods are reached through the registry only, so this module works with
+whatever subset of them the build holds.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from ..errors import InvalidInputError
+from ..evaluation import evaluate
+from ..models import KinematicModel
+from ..plan import Plan
+from ..result import CONVERGED, OPTIMAL, Result
+from . import Method, Problem
+from ._common import call_method, model_bounds, reaches_bound, tightest_bounds
+from .nlp import (Start, check_pose_count, method_seeds, pattern_seeds, polish,
+                  result_from_runs)
+
+__all__ = ["AutoMethod"]
+
+_DEFAULTS: dict[str, Any] = {
+    "methods": ("exchange", "relax"),
+    "n_starts": None,
+    "max_time": None,
+    "max_iter": 300,
+    "tol": 1e-10,
+    "exchange_options": None,
+    "relax_options": None,
+}
+
+#: Random NLP starts when no candidate method is in this build (so that auto still searches).
+_FALLBACK_STARTS = 8
+
+
+def _summary(model: KinematicModel, res: Result | None, secs: float, err: str | None,
+             criterion: str) -> dict[str, Any]:
+    d: dict[str, Any] = {"seconds": round(secs, 6), "error": err,
+                         "status": None if res is None else res.status}
+    ev = None if res is None else res.evaluation
+    if ev is None and res is not None and res.plan is not None:
+        try:
+            ev = evaluate(model, res.plan, res.bounds)
+        except InvalidInputError:
+            ev = None
+    if ev is not None:
+        d.update(log_det=ev.log_det, a_value=ev.a_value, d_efficiency=ev.d_efficiency,
+                 a_efficiency=ev.a_efficiency)
+    return d
+
+
+class AutoMethod(Method):
+    """Pattern if provably optimal; otherwise exchange + relaxation + IPOPT polish; best wins.
+
+    Options (``design(..., method="auto", **options)``)
+    ------------------------------------------------------
+    methods : tuple of str, default ("exchange", "relax")
+        Candidate methods whose plans seed the NLP (skipped when not in this build).
+    n_starts : int, optional
+        Extra random NLP starts after the seeded polish (default 0, or 8 when
+        no candidate method is available).
+    max_time : float, optional
+        Seconds; no new NLP run starts after this.
+    max_iter, tol
+        IPOPT settings of the polish.
+    exchange_options, relax_options : dict, optional
+        Passed to those methods.
+    """
+
+    name = "auto"
+    modules = ("casadi",)
+
+    def solve(self, problem: Problem) -> Result:
+        t_start = time.perf_counter()
+        model, criterion, seed = problem.model, problem.criterion, problem.seed
+        unknown = sorted(set(problem.options) - set(_DEFAULTS))
+        if unknown:
+            raise InvalidInputError(f"Unknown option(s) {', '.join(unknown)} for method 'auto'; "
+                                    f"allowed: {', '.join(sorted(_DEFAULTS))}.")
+        opts = dict(_DEFAULTS)
+        opts.update(problem.options)
+        methods = opts["methods"]
+        if isinstance(methods, str) or not all(isinstance(x, str) for x in methods):
+            raise InvalidInputError(f"The 'methods' parameter of the auto method must be a tuple of "
+                                    f"method names. Got {methods!r} instead.")
+        sub: dict[str, Any] = {}
+        info: dict[str, Any] = {"sub_methods": sub}
+
+        # 1. The patterns: provably optimal when eq. (4) holds inside the limits.
+        pseeds, pat, secs, count = pattern_seeds(model, problem.poses, criterion, seed)
+        m = problem.poses or count or model.n_params
+        if problem.poses is None and count is not None:
+            pseeds, _, _, _ = pattern_seeds(model, m, criterion, seed)
+        check_pose_count(model, m)
+        bounds = model_bounds(model, m)
+        sub["pattern"] = {"seconds": round(secs, 6), "status": getattr(pat, "status", None)}
+        plan = getattr(pat, "plan", None)
+        if pat is not None and getattr(pat, "status", None) == OPTIMAL and plan is not None \
+                and np.shape(getattr(plan, "q", plan))[0] == m:
+            q = model.check_plan(getattr(plan, "q", plan), "auto", tol=1e-9)
+            ev = evaluate(model, q, bounds)
+            sub["pattern"].update(log_det=ev.log_det, a_value=ev.a_value,
+                                  d_efficiency=ev.d_efficiency, a_efficiency=ev.a_efficiency)
+            if reaches_bound(ev.log_det, ev.a_value, bounds, criterion, model.n_params):
+                info["winner"] = {"method": "pattern"}
+                return Result(Plan(q, model.joint_names, model.name, "auto:pattern"), OPTIMAL,
+                              f"A geometric pattern satisfies eq. (4) inside the limits: M is "
+                              f"diagonal and reaches the {bounds.source if bounds else ''} bound, "
+                              f"so the plan is provably {criterion}-optimal.", self.name, criterion,
+                              ev, bounds, time.perf_counter() - t_start, info)
+
+        # 2. Candidate methods, then IPOPT from everything they give.
+        seeds: list[tuple[str, np.ndarray]] = list(pseeds)
+        for name in methods:
+            if name in ("auto", "nlp", "pattern"):
+                continue
+            sub_opts = opts.get(f"{name}_options") or {}
+            res, secs, err = call_method(name, model, m, criterion, seed, sub_opts)
+            sub[name] = _summary(model, res, secs, err, criterion)
+            if res is None:
+                continue
+            bounds = tightest_bounds(bounds, res.bounds)
+            seeds += method_seeds(name, res, model, m)
+        n_starts = opts["n_starts"]
+        have_method_seed = any(label not in ("pattern", "rule2") for label, _ in seeds)
+        if n_starts is None:
+            n_starts = 0 if have_method_seed else _FALLBACK_STARTS
+        deadline = None if opts["max_time"] is None else t_start + float(opts["max_time"])
+        starts = [Start(q, label, "warm") for label, q in seeds]
+        rng = np.random.default_rng(seed)
+        starts += [Start(model.random_poses(m, rng), f"random[{i}]", "cold")
+                   for i in range(int(n_starts))]
+        if not starts:
+            starts = [Start(model.random_poses(m, rng), "random[0]", "cold")]
+        t_nlp = time.perf_counter()
+        runs, stopped = polish(model, starts, criterion, tol=float(opts["tol"]),
+                               max_iter=int(opts["max_iter"]), bounds=bounds, stop_at_bound=True,
+                               deadline=deadline)
+        sub["nlp"] = {"seconds": round(time.perf_counter() - t_nlp, 6), "n_runs": len(runs),
+                      "runs": [r.summary() for r in runs]}
+        extra = [(f"{label} (unpolished)", q, CONVERGED) for label, q in seeds]
+        res = result_from_runs(model, runs, criterion, bounds, self.name, t_start, info,
+                               stopped, extra)
+        best = str(res.info.get("best_start", ""))
+        if best.endswith(" (unpolished)"):
+            info_w = {"method": best[: -len(" (unpolished)")]}
+        else:
+            info_w = {"method": "nlp", "seed": best}
+        new_info = dict(res.info)
+        new_info.pop("runs", None)    # already under sub_methods.nlp
+        new_info["winner"] = info_w
+        src = info_w["method"] if info_w["method"] != "nlp" else f"nlp<-{info_w['seed']}"
+        plan = None if res.plan is None else res.plan.replace(source=f"auto:{src}")
+        return replace(res, plan=plan, info=new_info, solve_time_s=time.perf_counter() - t_start,
+                       message=f"{res.message} Winner: {src}.")
+
+
