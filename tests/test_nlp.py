@@ -262,3 +262,33 @@ def test_auto_reports_sub_methods(tight: PlanarModel) -> None:
     for name, d in info["sub_methods"].items():
         assert "seconds" in d, name
     assert res.plan.source.startswith("auto:")
+
+
+# -- full-turn joints are unbounded in the NLP, and wrapped back ---------------------------------
+def test_periodic_joints_and_wrapping(paper: PlanarModel, tight: PlanarModel) -> None:
+    assert N.periodic_joints(paper).tolist() == [False, False, False, True, False, True]
+    assert N.periodic_joints(tight).tolist() == [False, False, False, True, False, False]
+    # The design decision rests on this: M is 2 pi-periodic in a revolute joint.
+    q = paper.random_poses(12, np.random.default_rng(8))
+    shifted = q.copy()
+    shifted[:, 3] += 2 * np.pi * np.random.default_rng(9).integers(-2, 3, 12)
+    assert _criterion(paper, shifted, "D") == pytest.approx(_criterion(paper, q, "D"), abs=1e-12)
+    # Seeds pressed against the +-180 deg wall: results are wrapped into the limits.
+    seed = tight.random_poses(12, np.random.default_rng(10))
+    seed[:, 3] = np.where(np.arange(12) % 2, tight.upper[3], tight.lower[3])
+    runs, _ = N.polish(tight, [N.Start(seed, "wall", "warm")], "D")
+    tight.check_plan(runs[0].q, "test", tol=0.0)
+    assert runs[0].status == "converged" and runs[0].value > runs[0].seed_value
+
+
+def test_wide_joint_variants_keep_narrow_joints(tight: PlanarModel) -> None:
+    from optdesign.solvers.auto import wide_joint_variants
+
+    seed = tight.random_poses(12, np.random.default_rng(0))
+    out = wide_joint_variants(tight, [("s", seed)], 2, np.random.default_rng(1))
+    assert len(out) == 2
+    for st in out:
+        tight.check_plan(st.q, "test", tol=0.0)
+        # q1 does not move M and q2, q3, q5, q6 are narrower than pi: kept; q4 redrawn.
+        np.testing.assert_array_equal(st.q[:, [0, 1, 2, 4, 5]], seed[:, [0, 1, 2, 4, 5]])
+        assert np.all(st.q[:, 3] != seed[:, 3])

@@ -38,11 +38,12 @@ from ._common import call_method, model_bounds, reaches_bound, tightest_bounds
 from .nlp import (Start, check_pose_count, method_seeds, pattern_seeds, polish,
                   result_from_runs)
 
-__all__ = ["AutoMethod"]
+__all__ = ["AutoMethod", "wide_joint_variants"]
 
 _DEFAULTS: dict[str, Any] = {
     "methods": ("exchange", "relax"),
     "n_starts": None,
+    "n_variants": 3,
     "max_time": None,
     "max_iter": 300,
     "tol": 1e-10,
@@ -70,6 +71,36 @@ def _summary(model: KinematicModel, res: Result | None, secs: float, err: str | 
     return d
 
 
+def wide_joint_variants(model: KinematicModel, seeds: list[tuple[str, np.ndarray]], per_seed: int,
+                        rng: np.random.Generator, criterion: str = "D") -> list[Start]:
+    """Starts that keep each seed's narrow joints and redraw its wide joints uniformly.
+
+    Under Rule 2 the hard, combinatorial part of the problem is which limit each
+    narrow joint (range < pi) sits at in each pose; a candidate method usually
+    gets that right. The wide joints then take continuous values that a finite
+    candidate set only approximates, and polishing from the candidate values can
+    stay in the basin those values fall in. Redrawing the wide joints (the joints
+    that do not move M are left alone) and polishing again samples the basins
+    that share the seed's vertex pattern, at the cost of one NLP run each.
+    Variants are interleaved over seeds (all seeds' first variant, then the second).
+    """
+    lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
+    wide = hi - lo >= np.pi
+    if seeds and wide.any():
+        from .nlp import get_engine
+
+        wide &= ~get_engine(model, seeds[0][1].shape[0], criterion).free_joints
+    if not wide.any() or per_seed <= 0:
+        return []
+    out = []
+    for i in range(per_seed):
+        for label, q in seeds:
+            x = np.array(q, dtype=float)
+            x[:, wide] = rng.uniform(lo[wide], hi[wide], size=(x.shape[0], int(wide.sum())))
+            out.append(Start(x, f"{label}~wide[{i}]", "cold"))
+    return out
+
+
 class AutoMethod(Method):
     """Pattern if provably optimal; otherwise exchange + relaxation + IPOPT polish; best wins.
 
@@ -77,6 +108,9 @@ class AutoMethod(Method):
     ------------------------------------------------------
     methods : tuple of str, default ("exchange", "relax")
         Candidate methods whose plans seed the NLP (skipped when not in this build).
+    n_variants : int, default 3
+        Per seed, NLP starts that keep the seed's narrow joints (range < pi) and
+        redraw its wide ones: see :func:`wide_joint_variants`.
     n_starts : int, optional
         Extra random NLP starts after the seeded polish (default 0, or 8 when
         no candidate method is available).
@@ -147,8 +181,9 @@ class AutoMethod(Method):
         if n_starts is None:
             n_starts = 0 if have_method_seed else _FALLBACK_STARTS
         deadline = None if opts["max_time"] is None else t_start + float(opts["max_time"])
-        starts = [Start(q, label, "warm") for label, q in seeds]
         rng = np.random.default_rng(seed)
+        starts = [Start(q, label, "warm") for label, q in seeds]
+        starts += wide_joint_variants(model, seeds, int(opts["n_variants"]), rng, criterion)
         starts += [Start(model.random_poses(m, rng), f"random[{i}]", "cold")
                    for i in range(int(n_starts))]
         if not starts:

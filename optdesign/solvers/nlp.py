@@ -54,7 +54,7 @@ from ._common import (as_start, call_method, criterion_value, is_better, model_b
                       reaches_bound, tightest_bounds)
 from ._derivatives import CriterionDerivatives, criterion_derivatives
 
-__all__ = ["NLPMethod", "IPOPT_STATUS", "polish", "Start", "RunRecord"]
+__all__ = ["NLPMethod", "IPOPT_STATUS", "polish", "Start", "RunRecord", "periodic_joints"]
 
 Array = NDArray[np.float64]
 
@@ -322,11 +322,15 @@ def _cached(key: tuple[Any, ...], model: KinematicModel, build: Any) -> Any:
     return value
 
 
+def get_engine(model: KinematicModel, m: int, criterion: str) -> _Engine:
+    """The numeric engine (criterion derivatives) of this shape, built once."""
+    return _cached(("engine", id(model), m, criterion), model, lambda: _Engine(model, m, criterion))
+
+
 def get_solver(model: KinematicModel, m: int, criterion: str, profile: str = "cold",
                hessian: str = "exact", tol: float = 1e-10, max_iter: int = 300) -> _Solver:
     """The IPOPT solver for this shape, built on first use and reused afterwards."""
-    engine = _cached(("engine", id(model), m, criterion), model,
-                     lambda: _Engine(model, m, criterion))
+    engine = get_engine(model, m, criterion)
     return _cached(("solver", id(model), m, criterion, profile, hessian, float(tol), int(max_iter)),
                    model, lambda: _build_solver(engine, profile, hessian, tol, max_iter))
 
@@ -367,13 +371,30 @@ def _criteria(model: KinematicModel, q: Array) -> tuple[float, float]:
     return log_det(M), a_value(M, model.param_scales)
 
 
+def periodic_joints(model: KinematicModel) -> NDArray[np.bool_]:
+    """Revolute joints whose limits span a full turn: M is 2 pi-periodic in them.
+
+    Their limits are no constraint on what the plan can reach, but as IPOPT
+    bounds they are walls: a run that drifts to -180 deg cannot continue to
+    +179 deg, and it stops at a worse local optimum (plans of the candidate
+    methods often sit exactly there). So the NLP leaves these joints unbounded
+    and wraps the result back into the limits.
+    """
+    lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
+    rev = np.array([t == "revolute" for t in model.joint_types])
+    return rev & (hi - lo >= 2 * np.pi * (1 - 1e-12))
+
+
 def _run(solver: _Solver, start: Start, criterion: str) -> RunRecord:
-    """One IPOPT run from ``start``; the result is clipped into the limits and re-evaluated."""
+    """One IPOPT run from ``start``; the result is brought into the limits and re-evaluated."""
     model, eng = solver.engine.model, solver.engine
     lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
     q0 = np.clip(np.asarray(start.q, dtype=float), lo, hi)
     lbx, ubx = np.tile(lo, eng.m), np.tile(hi, eng.m)
     x0 = q0.reshape(-1)
+    wrap = periodic_joints(model) & ~eng.free_joints
+    per = np.tile(wrap, eng.m)
+    lbx[per], ubx[per] = -np.inf, np.inf
     fixed = np.tile(eng.free_joints, eng.m)
     lbx[fixed] = ubx[fixed] = x0[fixed]
     ld0, a0 = _criteria(model, q0)
@@ -383,7 +404,9 @@ def _run(solver: _Solver, start: Start, criterion: str) -> RunRecord:
         stats = solver.nlpsol.stats()
         ipopt_status = str(stats.get("return_status", "unknown"))
         iters = int(stats.get("iter_count", -1))
-        q = np.clip(np.asarray(out["x"], dtype=float).reshape(eng.m, eng.n), lo, hi)
+        q = np.asarray(out["x"], dtype=float).reshape(eng.m, eng.n)
+        q[:, wrap] = lo[wrap] + np.mod(q[:, wrap] - lo[wrap], 2 * np.pi)
+        q = np.clip(q, lo, hi)
     except RuntimeError as e:   # CasADi raises when a callback or IPOPT itself fails hard
         ipopt_status, iters, q = f"error: {str(e).splitlines()[0][:200]}", -1, q0
     seconds = time.perf_counter() - t0
