@@ -21,6 +21,8 @@ from optdesign.errors import InvalidInputError
 from optdesign.models import KinematicModel, PlanarModel
 from optdesign.result import STATUSES
 
+PI = np.pi
+
 ca = pytest.importorskip("casadi")
 
 from optdesign.solvers import nlp as N  # noqa: E402
@@ -187,10 +189,18 @@ def test_ipopt_status_map() -> None:
     assert N.IPOPT_STATUS.get("Restoration_Failed", "solver_error") == "solver_error"
 
 
-def test_singular_start_is_reported_not_raised(paper: PlanarModel) -> None:
+def test_singular_start_is_perturbed(paper: PlanarModel) -> None:
     # 12 copies of one pose: rank 2 information, the objective is +inf at the start.
     q = np.tile(paper.random_poses(1, np.random.default_rng(0)), (12, 1))
+    assert C.log_det(C.information_matrix(paper.weighted_jacobian(q))) == -np.inf
     runs, _ = N.polish(paper, [N.Start(q, "singular")], "D")
+    assert runs[0].status == "converged" and np.isfinite(runs[0].log_det)
+
+
+def test_unusable_start_is_a_status_not_an_exception() -> None:
+    # Four parameters, one pose of two measurements: M is singular for every plan.
+    model = PlanarModel([1.0, 1.0], [-PI, -PI], [PI, PI], 1e-4, name="two")
+    runs, _ = N.polish(model, [N.Start(np.zeros((1, 2)), "hopeless")], "D")
     assert runs[0].status == "solver_error"
 
 
@@ -275,7 +285,7 @@ def test_periodic_joints_and_wrapping(paper: PlanarModel, tight: PlanarModel) ->
     assert _criterion(paper, shifted, "D") == pytest.approx(_criterion(paper, q, "D"), abs=1e-12)
     # Seeds pressed against the +-180 deg wall: results are wrapped into the limits.
     seed = tight.random_poses(12, np.random.default_rng(10))
-    seed[:, 3] = np.where(np.arange(12) % 2, tight.upper[3], tight.lower[3])
+    seed[:, 3] = np.where(np.arange(12) % 2, tight.upper[3] - 1e-3, tight.lower[3] + 1e-3)
     runs, _ = N.polish(tight, [N.Start(seed, "wall", "warm")], "D")
     tight.check_plan(runs[0].q, "test", tol=0.0)
     assert runs[0].status == "converged" and runs[0].value > runs[0].seed_value

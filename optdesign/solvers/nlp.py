@@ -385,11 +385,32 @@ def periodic_joints(model: KinematicModel) -> NDArray[np.bool_]:
     return rev & (hi - lo >= 2 * np.pi * (1 - 1e-12))
 
 
+def _nonsingular_start(eng: _Engine, q: Array, tries: int = 4) -> Array:
+    """``q``, or ``q`` moved slightly when its information matrix is singular.
+
+    IPOPT cannot start where the objective is infinite (a seed with repeated
+    poses, or with links folded onto each other in every pose). A perturbation of
+    1e-3 of each joint's range (seeded, so runs stay deterministic) restores full
+    rank without leaving the seed's basin.
+    """
+    if np.isfinite(eng.derivatives(q.reshape(-1), 0).value):
+        return q
+    model = eng.model
+    lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
+    rng = np.random.default_rng(0)
+    for i in range(tries):
+        step = 1e-3 * 10.0 ** i * np.minimum(hi - lo, 2 * np.pi)
+        cand = np.clip(q + step * rng.standard_normal(q.shape), lo, hi)
+        if np.isfinite(eng.derivatives(cand.reshape(-1), 0).value):
+            return cand
+    return q
+
+
 def _run(solver: _Solver, start: Start, criterion: str) -> RunRecord:
     """One IPOPT run from ``start``; the result is brought into the limits and re-evaluated."""
     model, eng = solver.engine.model, solver.engine
     lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
-    q0 = np.clip(np.asarray(start.q, dtype=float), lo, hi)
+    q0 = _nonsingular_start(eng, np.clip(np.asarray(start.q, dtype=float), lo, hi))
     lbx, ubx = np.tile(lo, eng.m), np.tile(hi, eng.m)
     x0 = q0.reshape(-1)
     wrap = periodic_joints(model) & ~eng.free_joints
