@@ -12,7 +12,10 @@ pinned to one core:
   log det through a symbolic CasADi Cholesky factor with CasADi's own exact Hessian.
 
 Target (tightened limits): auto reaches at least the best of the 100 runs, in less
-time than those runs, in under one second.
+time than those runs, in under one second. Every efficiency printed is against
+Hadamard's bound (one yardstick for all plans); ``certified_efficiency`` in the
+JSON is auto's efficiency against the tightest bound it certified (the
+relaxation's when that method ran).
 
 Run:  python benchmarks/bench_nlp.py [--runs 100] [--quick]
 Writes benchmarks/results/nlp.json and prints a table.
@@ -54,9 +57,23 @@ def models() -> dict[str, PlanarModel]:
     return {"paper limits": paper, "tightened limits": tight}
 
 
-def eff(res: Any, criterion: str) -> float:
+def hadamard(model: PlanarModel, m: int) -> Any:
+    from optdesign.criteria import hadamard_bounds
+
+    return hadamard_bounds(model.information_diagonal_per_pose(), m, model.param_scales)
+
+
+def eff_h(model: PlanarModel, m: int, log_det: float, a_value: float, criterion: str) -> float:
+    """Efficiency against Hadamard's bound: one common yardstick for every plan of a case."""
+    b = hadamard(model, m)
+    if criterion == "D":
+        return float(np.exp((log_det - b.log_det_max) / model.n_params))
+    return float(b.a_min / a_value)
+
+
+def eff(model: PlanarModel, res: Any, criterion: str) -> float:
     ev = res.evaluation
-    return float(ev.d_efficiency if criterion == "D" else ev.a_efficiency)
+    return eff_h(model, ev.n_poses, ev.log_det, ev.a_value, criterion)
 
 
 def random_baseline(model: PlanarModel, m: int, criterion: str, runs: int, seed: int) -> dict[str, Any]:
@@ -65,13 +82,7 @@ def random_baseline(model: PlanarModel, m: int, criterion: str, runs: int, seed:
     res = optdesign.design(model, poses=m, method="nlp", criterion=criterion, seed=seed,
                            n_starts=runs, seed_methods=(), stop_at_bound=False)
     total = time.perf_counter() - t0
-    bound = res.bounds
-    vals = []
-    for r in res.info["runs"]:
-        if criterion == "D":
-            vals.append(np.exp((r["log_det"] - bound.log_det_max) / model.n_params))
-        else:
-            vals.append(bound.a_min / r["a_value"])
+    vals = [eff_h(model, m, r["log_det"], r["a_value"], criterion) for r in res.info["runs"]]
     vals = np.array(vals)
     best = float(vals.max())
     return {"runs": runs, "total_s": total, "per_run_s": total / runs, "best_efficiency": best,
@@ -139,7 +150,10 @@ def main() -> None:
             t_auto = time.perf_counter() - t0
             rec: dict[str, Any] = {
                 "case": case, "criterion": criterion, "build_s": build, "random": base,
-                "auto": {"seconds": t_auto, "efficiency": eff(auto, criterion), "status": auto.status,
+                "auto": {"seconds": t_auto, "efficiency": eff(model, auto, criterion), "status": auto.status,
+                         "certified_efficiency": (auto.evaluation.d_efficiency if criterion == "D"
+                                                  else auto.evaluation.a_efficiency),
+                         "bound_source": None if auto.bounds is None else auto.bounds.source,
                          "winner": auto.info.get("winner"),
                          "sub_methods": {k: {kk: vv for kk, vv in v.items() if kk != "runs"}
                                          for k, v in auto.info.get("sub_methods", {}).items()}},
@@ -149,7 +163,7 @@ def main() -> None:
                 pn = optdesign.design(model, poses=m, method="nlp", criterion=criterion,
                                       seed=args.seed, n_starts=0, seed_methods=("pattern",))
                 rec["nlp_from_pattern"] = {"seconds": time.perf_counter() - t0,
-                                           "efficiency": eff(pn, criterion), "status": pn.status}
+                                           "efficiency": eff(model, pn, criterion), "status": pn.status}
             a_eff, b_eff = rec["auto"]["efficiency"], base["best_efficiency"]
             rec["target"] = {"auto_reaches_best_random": bool(a_eff >= b_eff * (1 - 1e-7)),
                              "auto_faster_than_runs": bool(t_auto < base["total_s"]),

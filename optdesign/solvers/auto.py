@@ -38,15 +38,16 @@ from ._common import call_method, model_bounds, reaches_bound, tightest_bounds
 from .nlp import (Start, check_pose_count, method_seeds, pattern_seeds, polish,
                   result_from_runs)
 
-__all__ = ["AutoMethod", "wide_joint_variants"]
+__all__ = ["AutoMethod", "wide_joint_variants", "default_sub_options"]
 
 _DEFAULTS: dict[str, Any] = {
     "methods": ("exchange", "relax"),
     "n_starts": None,
-    "n_variants": 3,
+    "n_variants": 1,
     "max_time": None,
     "max_iter": 300,
     "tol": 1e-10,
+    "cross_criterion": True,
     "exchange_options": None,
     "relax_options": None,
 }
@@ -101,6 +102,22 @@ def wide_joint_variants(model: KinematicModel, seeds: list[tuple[str, np.ndarray
     return out
 
 
+def default_sub_options(name: str, model: KinematicModel) -> dict[str, Any]:
+    """Options auto gives a candidate method when the user gives none.
+
+    Under Rule 2 (some joint range narrower than pi) the optimum puts the narrow
+    joints at their limits, so candidates at the limit vertices are the ones that
+    matter, and the NLP polish supplies the continuous values of the wide joints:
+    a vertex candidate set with two exchange starts finds the paper robot's
+    tightened-limit optimum in a fraction of the time of the methods' defaults.
+    Otherwise the method's own defaults apply.
+    """
+    narrow = np.asarray(model.upper, dtype=float) - np.asarray(model.lower, dtype=float) < np.pi
+    if name in ("exchange", "relax") and narrow.any():
+        return {"candidates": ("vertices",), "starts": 2}
+    return {}
+
+
 class AutoMethod(Method):
     """Pattern if provably optimal; otherwise exchange + relaxation + IPOPT polish; best wins.
 
@@ -108,7 +125,7 @@ class AutoMethod(Method):
     ------------------------------------------------------
     methods : tuple of str, default ("exchange", "relax")
         Candidate methods whose plans seed the NLP (skipped when not in this build).
-    n_variants : int, default 3
+    n_variants : int, default 1
         Per seed, NLP starts that keep the seed's narrow joints (range < pi) and
         redraw its wide ones: see :func:`wide_joint_variants`.
     n_starts : int, optional
@@ -118,12 +135,34 @@ class AutoMethod(Method):
         Seconds; no new NLP run starts after this.
     max_iter, tol
         IPOPT settings of the polish.
+    cross_criterion : bool, default True
+        For A, also seed the NLP with the first candidate method's D-optimal plan.
     exchange_options, relax_options : dict, optional
-        Passed to those methods.
+        Passed to those methods (default: :func:`default_sub_options`). The
+        relaxation is skipped when an earlier method already certified a
+        relaxation bound.
     """
 
     name = "auto"
     modules = ("casadi",)
+
+    @staticmethod
+    def _call(name: str, model: KinematicModel, m: int, criterion: str, seed: int | None,
+              opts: dict[str, Any]) -> tuple[Result | None, float, str | None]:
+        """Run a candidate method with the user's options, else auto's defaults for it.
+
+        Auto's defaults name options of those methods; if a method rejects them
+        (its options changed), it runs again with its own defaults.
+        """
+        user = opts.get(f"{name}_options")
+        if user is not None:
+            return call_method(name, model, m, criterion, seed, user)
+        mine = default_sub_options(name, model)
+        res, secs, err = call_method(name, model, m, criterion, seed, mine)
+        if res is None and mine and err is not None and err.startswith("InvalidInputError"):
+            res, secs2, err = call_method(name, model, m, criterion, seed, {})
+            secs += secs2
+        return res, secs, err
 
     def solve(self, problem: Problem) -> Result:
         t_start = time.perf_counter()
@@ -166,16 +205,27 @@ class AutoMethod(Method):
 
         # 2. Candidate methods, then IPOPT from everything they give.
         seeds: list[tuple[str, np.ndarray]] = list(pseeds)
-        for name in methods:
-            if name in ("auto", "nlp", "pattern"):
+        calls = [(name, criterion) for name in methods if name not in ("auto", "nlp", "pattern")]
+        if criterion == "A" and opts["cross_criterion"] and calls:
+            # D-optimal plans are good A seeds (and D designs are the cheaper, sturdier search).
+            calls.insert(0, (calls[0][0], "D"))
+        for name, crit in calls:
+            key = name if crit == criterion else f"{name}[{crit}]"
+            if name == "relax" and bounds is not None and "relax" in bounds.source and \
+                    any(label.split("[")[0] not in ("pattern", "rule2") for label, _ in seeds):
+                # A candidate method already solved the relaxation and gave its bound: running
+                # the relaxation again would cost as much for a rounded plan we already have.
+                sub[key] = {"seconds": 0.0, "error": None, "status": None,
+                            "skipped": f"relaxation bound already known ({bounds.source})"}
                 continue
-            sub_opts = opts.get(f"{name}_options") or {}
-            res, secs, err = call_method(name, model, m, criterion, seed, sub_opts)
-            sub[name] = _summary(model, res, secs, err, criterion)
+            res, secs, err = self._call(name, model, m, crit, seed, opts)
+            sub[key] = _summary(model, res, secs, err, crit)
             if res is None:
                 continue
-            bounds = tightest_bounds(bounds, res.bounds)
-            seeds += method_seeds(name, res, model, m)
+            if crit == criterion:
+                bounds = tightest_bounds(bounds, res.bounds)
+            seeds += [(lab if crit == criterion else lab.replace(name, key, 1), q)
+                      for lab, q in method_seeds(name, res, model, m)]
         n_starts = opts["n_starts"]
         have_method_seed = any(label not in ("pattern", "rule2") for label, _ in seeds)
         if n_starts is None:

@@ -21,7 +21,11 @@ steps with no automatic differentiation of the objective at all.
 Joints that do not move the information matrix (the planar chain's first
 joint; in general any joint whose motion rotates the measurement rigidly) are
 detected numerically and fixed, which removes the flat directions IPOPT would
-otherwise have to regularise.
+otherwise have to regularise. Revolute joints whose limits span a full turn
+are left unbounded (M is 2 pi-periodic in them) and wrapped back into the
+limits afterwards: as bounds, their limits are walls at which IPOPT stops
+short of better plans just across them. A start whose information matrix is
+singular is moved slightly (seeded) so that IPOPT can start at all.
 
 The solver is built once per problem shape (model, m, criterion, IPOPT
 profile) and reused over starts and calls.
