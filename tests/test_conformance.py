@@ -18,7 +18,8 @@ The problems and where their optimum comes from (never from the code under test)
 
 The contract checked for every method, criterion and problem:
 
-* the plan has the requested number of poses, inside the joint limits;
+* the plan is inside the joint limits, and has the requested number of poses when
+  the status says it is an answer (``optimal``, ``converged``);
 * the status is in the shared vocabulary;
 * a method that says ``optimal`` is within 1e-6 of the known optimum; one that
   says ``converged`` is within its tolerance (``EFFICIENCY_TOL``);
@@ -166,13 +167,18 @@ def test_contract(method: str, problem: str, criterion: str) -> None:
     if res.plan is None:
         return
     q = res.plan.q
-    assert q.shape == (k.poses, k.model.n_joints)
+    assert q.shape[1] == k.model.n_joints
+    if res.status in ("optimal", "converged"):
+        # A usable answer has the requested size (a Rule-2 seed may have its pattern's size).
+        assert q.shape[0] == k.poses
     k.model.check_plan(q, f"{method} on {problem}", tol=0.0)
     ld, a = _crit(k.model, q)
     # What the method reports is what the plan gives.
     if res.evaluation is not None:
         assert res.evaluation.log_det == pytest.approx(ld, abs=1e-9)
         assert res.evaluation.a_value == pytest.approx(a, rel=1e-9)
+    if q.shape[0] != k.poses:
+        return
     # Nothing beats the known optimum.
     assert ld <= k.log_det + 1e-9 and a >= k.a_value * (1 - 1e-9)
     eff = _efficiency(k, q, criterion)
@@ -192,13 +198,16 @@ def test_certified_bound_never_below_any_plan(method: str, problem: str, criteri
     b = res.bounds
     if b is None:
         return
+    # The bound is for plans of the size of the method's plan (a Rule-2 seed may differ).
+    size = k.poses if res.plan is None else res.plan.n_poses
     plans = [k.plan] + [solve(other, problem, crit).plan for other in METHODS for crit in "DA"]
     rng = np.random.default_rng(11)
-    plans += [k.model.random_poses(k.poses, rng) for _ in range(200)]
+    plans += [k.model.random_poses(size, rng) for _ in range(200)]
     for q in plans:
-        if q is None:
+        q = None if q is None else np.asarray(getattr(q, "q", q))
+        if q is None or q.shape[0] != size:
             continue
-        ld, a = _crit(k.model, getattr(q, "q", q))
+        ld, a = _crit(k.model, q)
         assert ld <= b.log_det_max + 1e-9, f"{method}'s {b.source} D bound is below a plan"
         assert a >= b.a_min * (1 - 1e-9), f"{method}'s {b.source} A bound is above a plan"
     if res.evaluation is not None:

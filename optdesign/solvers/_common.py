@@ -90,8 +90,13 @@ def criterion_value(log_det: float, a_value: float, criterion: str) -> float:
 
 
 def is_better(a: float, b: float, rel: float = 1e-12) -> bool:
-    """``a`` beats ``b`` by more than rounding (both to maximise)."""
-    return a > b + rel * max(1.0, abs(b))
+    """``a`` beats ``b`` by more than rounding (both to maximise).
+
+    Relative, not absolute: A-values are ~1e-8 m^2, log-determinants ~1e2.
+    """
+    if not np.isfinite(b):
+        return bool(np.isfinite(a) or a > b)
+    return a > b + rel * abs(b)
 
 
 def reaches_bound(log_det: float, a_value: float, bounds: Bounds | None, criterion: str,

@@ -441,6 +441,20 @@ def _run(solver: _Solver, start: Start, criterion: str) -> RunRecord:
                      criterion_value(ld0, a0, criterion))
 
 
+def _at_bound(model: KinematicModel, start: Start, criterion: str,
+              bounds: Bounds | None) -> RunRecord | None:
+    """A record for a start that already reaches the bound (IPOPT could only move it away)."""
+    q = np.asarray(start.q, dtype=float)
+    if bounds is None or np.any(q < model.lower) or np.any(q > model.upper):
+        return None
+    ld, a = _criteria(model, q)
+    if not reaches_bound(ld, a, bounds, criterion, model.n_params):
+        return None
+    v = criterion_value(ld, a, criterion)
+    return RunRecord(start.label, q, v, ld, a, "not run: the start reaches the bound", CONVERGED,
+                     0, 0.0, v)
+
+
 def polish(model: KinematicModel, starts: list[Start], criterion: str = "D", *,
            tol: float = 1e-10, max_iter: int = 300, hessian: str = "exact",
            bounds: Bounds | None = None, stop_at_bound: bool = True,
@@ -473,7 +487,8 @@ def polish(model: KinematicModel, starts: list[Start], criterion: str = "D", *,
         if deadline is not None and time.perf_counter() > deadline:
             return runs, True
         solver = get_solver(model, st.q.shape[0], criterion, st.profile, hessian, tol, max_iter)
-        rec = _run(solver, st, criterion)
+        rec = _at_bound(model, st, criterion, bounds) if stop_at_bound else None
+        rec = rec or _run(solver, st, criterion)
         runs.append(rec)
         if stop_at_bound and reaches_bound(rec.log_det, rec.a_value, bounds, criterion, p):
             break
