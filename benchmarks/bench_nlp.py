@@ -124,6 +124,7 @@ def main() -> None:
     ap.add_argument("--poses", type=int, default=12)
     ap.add_argument("--quick", action="store_true", help="20 runs, skip the SX comparison")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "nlp.json"))
+    ap.add_argument("--note", default="", help="provenance note stored in the JSON")
     args = ap.parse_args()
     if args.quick:
         args.runs = 20
@@ -135,7 +136,7 @@ def main() -> None:
     m = args.poses
     out: dict[str, Any] = {"poses": m, "runs": args.runs, "seed": args.seed, "one_core": pinned,
                            "methods_available": available_methods(), "tight_limits_deg": TIGHT_DEG,
-                           "python": platform.python_version(), "cases": []}
+                           "python": platform.python_version(), "note": args.note, "cases": []}
     rows = []
     for case, model in models().items():
         for criterion in ("D", "A"):

@@ -315,3 +315,10 @@ def test_wide_joint_variants_keep_narrow_joints(tight: PlanarModel) -> None:
         # q1 does not move M and q2, q3, q5, q6 are narrower than pi: kept; q4 redrawn.
         np.testing.assert_array_equal(st.q[:, [0, 1, 2, 4, 5]], seed[:, [0, 1, 2, 4, 5]])
         assert np.all(st.q[:, 3] != seed[:, 3])
+
+
+@pytest.mark.parametrize("method", ["nlp", "auto"])
+def test_default_pose_count(method: str) -> None:
+    # 6 parameters, 3 measured coordinates: twice the 2 poses that could identify them.
+    res = optdesign.design(PanTilt(), method=method, seed=0)
+    assert res.plan.n_poses == 4

@@ -21,7 +21,7 @@ from ..models import KinematicModel
 from ..result import Result
 
 __all__ = ["tightest_bounds", "model_bounds", "call_method", "criterion_value", "is_better",
-           "reaches_bound", "as_start", "OPTIMAL_TOL"]
+           "reaches_bound", "as_start", "default_pose_count", "OPTIMAL_TOL"]
 
 #: A plan whose efficiency against a certified bound is at least ``1 - OPTIMAL_TOL`` is
 #: reported ``optimal``: the bound proves no plan is better by more than this.
@@ -107,6 +107,15 @@ def reaches_bound(log_det: float, a_value: float, bounds: Bounds | None, criteri
     if criterion == "D":
         return bool(np.isfinite(log_det) and (log_det - bounds.log_det_max) / p >= math.log1p(-tol))
     return bool(np.isfinite(a_value) and a_value > 0 and bounds.a_min / a_value >= 1.0 - tol)
+
+
+def default_pose_count(model: KinematicModel) -> int:
+    """Poses when neither the user nor a pattern fixes the count: ``2 ceil(p / r)``.
+
+    Twice the fewest that can identify the p parameters from r measured
+    coordinates per pose (the candidate methods use the same default).
+    """
+    return 2 * (-(-model.n_params // model.n_meas))
 
 
 def as_start(q: Any, model: KinematicModel, m: int) -> NDArray[np.float64] | None:

@@ -34,8 +34,9 @@ from ..models import KinematicModel
 from ..plan import Plan
 from ..result import CONVERGED, OPTIMAL, Result
 from . import Method, Problem
-from ._common import call_method, model_bounds, reaches_bound, tightest_bounds
-from .nlp import (Start, check_pose_count, method_seeds, pattern_seeds, polish,
+from ._common import (call_method, default_pose_count, model_bounds, reaches_bound,
+                      tightest_bounds)
+from .nlp import (RunRecord, Start, check_pose_count, method_seeds, pattern_seeds, polish,
                   result_from_runs)
 
 __all__ = ["AutoMethod", "wide_joint_variants", "default_sub_options"]
@@ -45,6 +46,7 @@ _DEFAULTS: dict[str, Any] = {
     "n_starts": None,
     "n_variants": 1,
     "max_time": None,
+    "time_budget": 1.0,
     "max_iter": 300,
     "tol": 1e-10,
     "cross_criterion": True,
@@ -131,8 +133,12 @@ class AutoMethod(Method):
     n_starts : int, optional
         Extra random NLP starts after the seeded polish (default 0, or 8 when
         no candidate method is available).
+    time_budget : float or None, default 1.0
+        Seconds auto aims at: the pattern, the first candidate method and the
+        polish of its plans always run; a further candidate method starts only
+        while less than half the budget is spent. None: run them all.
     max_time : float, optional
-        Seconds; no new NLP run starts after this.
+        Hard limit, seconds: no new NLP run starts after this (status ``user_limit``).
     max_iter, tol
         IPOPT settings of the polish.
     cross_criterion : bool, default True
@@ -182,7 +188,7 @@ class AutoMethod(Method):
 
         # 1. The patterns: provably optimal when eq. (4) holds inside the limits.
         pseeds, pat, secs, count = pattern_seeds(model, problem.poses, criterion, seed)
-        m = problem.poses or count or model.n_params
+        m = problem.poses or count or default_pose_count(model)
         if problem.poses is None and count is not None:
             pseeds, _, _, _ = pattern_seeds(model, m, criterion, seed)
         check_pose_count(model, m)
@@ -203,14 +209,45 @@ class AutoMethod(Method):
                               f"so the plan is provably {criterion}-optimal.", self.name, criterion,
                               ev, bounds, time.perf_counter() - t_start, info)
 
-        # 2. Candidate methods, then IPOPT from everything they give.
+        # 2. Candidate methods, each followed by IPOPT from the plans it gives.
         seeds: list[tuple[str, np.ndarray]] = list(pseeds)
         calls = [(name, criterion) for name in methods if name not in ("auto", "nlp", "pattern")]
         if criterion == "A" and opts["cross_criterion"] and calls:
             # D-optimal plans are good A seeds (and D designs are the cheaper, sturdier search).
             calls.insert(0, (calls[0][0], "D"))
-        for name, crit in calls:
+        rng = np.random.default_rng(seed)
+        deadline = None if opts["max_time"] is None else t_start + float(opts["max_time"])
+        budget = opts["time_budget"]
+        runs: list[RunRecord] = []
+        state = {"stopped": False, "nlp_s": 0.0}
+
+        def polish_batch(new: list[tuple[str, np.ndarray]], cold: list[Start] = ()) -> bool:
+            """Polish new seeds (and their wide-joint variants); True once the bound is reached."""
+            starts = [Start(q, label, "warm") for label, q in new]
+            starts += wide_joint_variants(model, new, int(opts["n_variants"]), rng, criterion)
+            starts += list(cold)
+            t0 = time.perf_counter()
+            got, stop = polish(model, starts, criterion, tol=float(opts["tol"]),
+                               max_iter=int(opts["max_iter"]), bounds=bounds, stop_at_bound=True,
+                               deadline=deadline)
+            state["nlp_s"] += time.perf_counter() - t0
+            state["stopped"] = state["stopped"] or stop
+            runs.extend(got)
+            return stop or any(reaches_bound(r.log_det, r.a_value, bounds, criterion,
+                                             model.n_params) for r in got)
+
+        done = polish_batch(pseeds)
+        for i, (name, crit) in enumerate(calls):
             key = name if crit == criterion else f"{name}[{crit}]"
+            if done:
+                sub[key] = {"seconds": 0.0, "error": None, "status": None,
+                            "skipped": "the bound is already reached"}
+                continue
+            elapsed = time.perf_counter() - t_start
+            if i > 0 and budget is not None and elapsed > 0.5 * float(budget):
+                sub[key] = {"seconds": 0.0, "error": None, "status": None,
+                            "skipped": f"time budget ({elapsed:.2f} s of {float(budget):g} s used)"}
+                continue
             if name == "relax" and bounds is not None and "relax" in bounds.source and \
                     any(label.split("[")[0] not in ("pattern", "rule2") for label, _ in seeds):
                 # A candidate method already solved the relaxation and gave its bound: running
@@ -224,25 +261,18 @@ class AutoMethod(Method):
                 continue
             if crit == criterion:
                 bounds = tightest_bounds(bounds, res.bounds)
-            seeds += [(lab if crit == criterion else lab.replace(name, key, 1), q)
-                      for lab, q in method_seeds(name, res, model, m)]
+            new = [(lab if crit == criterion else lab.replace(name, key, 1), q)
+                   for lab, q in method_seeds(name, res, model, m)]
+            seeds += new
+            done = polish_batch(new)
         n_starts = opts["n_starts"]
-        have_method_seed = any(label not in ("pattern", "rule2") for label, _ in seeds)
         if n_starts is None:
-            n_starts = 0 if have_method_seed else _FALLBACK_STARTS
-        deadline = None if opts["max_time"] is None else t_start + float(opts["max_time"])
-        rng = np.random.default_rng(seed)
-        starts = [Start(q, label, "warm") for label, q in seeds]
-        starts += wide_joint_variants(model, seeds, int(opts["n_variants"]), rng, criterion)
-        starts += [Start(model.random_poses(m, rng), f"random[{i}]", "cold")
-                   for i in range(int(n_starts))]
-        if not starts:
-            starts = [Start(model.random_poses(m, rng), "random[0]", "cold")]
-        t_nlp = time.perf_counter()
-        runs, stopped = polish(model, starts, criterion, tol=float(opts["tol"]),
-                               max_iter=int(opts["max_iter"]), bounds=bounds, stop_at_bound=True,
-                               deadline=deadline)
-        sub["nlp"] = {"seconds": round(time.perf_counter() - t_nlp, 6), "n_runs": len(runs),
+            n_starts = 0 if any(lab not in ("pattern", "rule2") for lab, _ in seeds) else _FALLBACK_STARTS
+        if not done and (n_starts or not runs):
+            polish_batch([], [Start(model.random_poses(m, rng), f"random[{i}]", "cold")
+                              for i in range(max(1, int(n_starts)))])
+        stopped = state["stopped"]
+        sub["nlp"] = {"seconds": round(state["nlp_s"], 6), "n_runs": len(runs),
                       "runs": [r.summary() for r in runs]}
         extra = [(f"{label} (unpolished)", q, CONVERGED) for label, q in seeds]
         res = result_from_runs(model, runs, criterion, bounds, self.name, t_start, info,

@@ -54,8 +54,8 @@ from ..models import KinematicModel
 from ..plan import Plan
 from ..result import CONVERGED, OPTIMAL, SOLVER_ERROR, USER_LIMIT, Result
 from . import Method, Problem
-from ._common import (as_start, call_method, criterion_value, is_better, model_bounds,
-                      reaches_bound, tightest_bounds)
+from ._common import (as_start, call_method, criterion_value, default_pose_count, is_better,
+                      model_bounds, reaches_bound, tightest_bounds)
 from ._derivatives import CriterionDerivatives, criterion_derivatives
 
 __all__ = ["NLPMethod", "IPOPT_STATUS", "polish", "Start", "RunRecord", "periodic_joints"]
@@ -607,6 +607,9 @@ def result_from_runs(model: KinematicModel, runs: list[RunRecord], criterion: st
 class NLPMethod(Method):
     """CasADi/IPOPT over the joint angles of all poses, multistart, best plan certified.
 
+    Without ``poses``, the pattern's natural count is used when the pattern
+    module gives one, else ``2 ceil(p / r)`` (as the candidate methods do).
+
     Options (``design(..., method="nlp", **options)``)
     -----------------------------------------------------
     n_starts : int, default 10
@@ -657,7 +660,7 @@ class NLPMethod(Method):
             info["sub_methods"]["pattern"] = {"seconds": secs,
                                               "status": getattr(pat_res, "status", None)}
         if m is None:
-            m = model.n_params
+            m = default_pose_count(model)
         check_pose_count(model, m)
         tol, max_iter, hessian = float(opts["tol"]), int(opts["max_iter"]), str(opts["hessian"])
         stop = bool(opts["stop_at_bound"])
