@@ -6,12 +6,18 @@
    for A (``(M^-1)_ii >= 1/M_ii`` holds with equality for a diagonal M): the
    plan is returned at once, status ``optimal``.
 2. Otherwise (Rule 2, another pose count, or a non-planar robot) the
-   candidate methods run (``exchange`` and ``relax``, when they are in this
-   build), and IPOPT polishes every plan they give, together with the
-   patterns' Rule-2 plan. Under Rule 2 the optimum puts the narrow joints at
-   their limits, which makes the problem combinatorial over limit vertices:
-   the exchange searches those combinations, the NLP then moves the wide
-   joints (and any narrow joint that should leave its limit) continuously.
+   candidate methods run in turn (``exchange``, then ``relax``, when they are
+   in this build), and IPOPT polishes every plan each gives (with the
+   patterns' Rule-2 plan after the first), plus variants of them with the
+   wide joints redrawn. Under Rule 2 the optimum puts the narrow joints at their limits,
+   which makes the problem combinatorial over limit vertices: the exchange
+   searches those combinations (on vertex candidates, by default), the NLP
+   then moves the wide joints (and any narrow joint that should leave its
+   limit) continuously. For A, the exchange's D-optimal plan is polished too
+   (D-optimal plans are good A seeds). The search stops as soon as a plan
+   reaches the certified bound; a further candidate method starts only while
+   less than half of ``time_budget`` is spent, and the relaxation is skipped
+   when an earlier method already certified a relaxation bound.
 3. The best plan wins and is certified against the tightest bound known
    (Hadamard, the relaxation's bound). ``info`` names the sub-method that
    produced the winner and every sub-method's value and time.
@@ -104,7 +110,8 @@ def wide_joint_variants(model: KinematicModel, seeds: list[tuple[str, np.ndarray
     return out
 
 
-def default_sub_options(name: str, model: KinematicModel) -> dict[str, Any]:
+def default_sub_options(name: str, model: KinematicModel, free: np.ndarray | None = None
+                        ) -> dict[str, Any]:
     """Options auto gives a candidate method when the user gives none.
 
     Under Rule 2 (some joint range narrower than pi) the optimum puts the narrow
@@ -112,9 +119,12 @@ def default_sub_options(name: str, model: KinematicModel) -> dict[str, Any]:
     matter, and the NLP polish supplies the continuous values of the wide joints:
     a vertex candidate set with two exchange starts finds the paper robot's
     tightened-limit optimum in a fraction of the time of the methods' defaults.
-    Otherwise the method's own defaults apply.
+    Otherwise the method's own defaults apply. ``free`` marks joints that do not
+    move M (their range does not matter).
     """
     narrow = np.asarray(model.upper, dtype=float) - np.asarray(model.lower, dtype=float) < np.pi
+    if free is not None:
+        narrow &= ~np.asarray(free, dtype=bool)
     if name in ("exchange", "relax") and narrow.any():
         return {"candidates": ("vertices",), "starts": 2}
     return {}
@@ -163,7 +173,9 @@ class AutoMethod(Method):
         user = opts.get(f"{name}_options")
         if user is not None:
             return call_method(name, model, m, criterion, seed, user)
-        mine = default_sub_options(name, model)
+        from .nlp import get_engine
+
+        mine = default_sub_options(name, model, get_engine(model, m, criterion).free_joints)
         res, secs, err = call_method(name, model, m, criterion, seed, mine)
         if res is None and mine and err is not None and err.startswith("InvalidInputError"):
             res, secs2, err = call_method(name, model, m, criterion, seed, {})
@@ -236,7 +248,10 @@ class AutoMethod(Method):
             return stop or any(reaches_bound(r.log_det, r.a_value, bounds, criterion,
                                              model.n_params) for r in got)
 
-        done = polish_batch(pseeds)
+        # The Rule-2 plan waits for the first candidate method: when that method's plan
+        # reaches the bound, polishing the Rule-2 plan would be time spent for nothing.
+        pending = list(pseeds)
+        done = False
         for i, (name, crit) in enumerate(calls):
             key = name if crit == criterion else f"{name}[{crit}]"
             if done:
@@ -264,7 +279,10 @@ class AutoMethod(Method):
             new = [(lab if crit == criterion else lab.replace(name, key, 1), q)
                    for lab, q in method_seeds(name, res, model, m)]
             seeds += new
-            done = polish_batch(new)
+            done = polish_batch(new + pending)
+            pending = []
+        if pending and not done:
+            done = polish_batch(pending)
         n_starts = opts["n_starts"]
         if n_starts is None:
             n_starts = 0 if any(lab not in ("pattern", "rule2") for lab, _ in seeds) else _FALLBACK_STARTS
