@@ -298,6 +298,8 @@ class AutoMethod(Method):
         best = str(res.info.get("best_start", ""))
         if best.endswith(" (unpolished)"):
             info_w = {"method": best[: -len(" (unpolished)")]}
+        elif str(res.info.get("ipopt_status", "")).startswith("not run"):
+            info_w = {"method": best}     # the seed already reached the bound as it was
         else:
             info_w = {"method": "nlp", "seed": best}
         new_info = dict(res.info)
