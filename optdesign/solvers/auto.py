@@ -252,6 +252,7 @@ class AutoMethod(Method):
         # reaches the bound, polishing the Rule-2 plan would be time spent for nothing.
         pending = list(pseeds)
         done = False
+        relaxed_by: str | None = None
         for i, (name, crit) in enumerate(calls):
             key = name if crit == criterion else f"{name}[{crit}]"
             if done:
@@ -263,12 +264,11 @@ class AutoMethod(Method):
                 sub[key] = {"seconds": 0.0, "error": None, "status": None,
                             "skipped": f"time budget ({elapsed:.2f} s of {float(budget):g} s used)"}
                 continue
-            if name == "relax" and bounds is not None and "relax" in bounds.source and \
-                    any(label.split("[")[0] not in ("pattern", "rule2") for label, _ in seeds):
+            if name == "relax" and relaxed_by is not None:
                 # A candidate method already solved the relaxation and gave its bound: running
                 # the relaxation again would cost as much for a rounded plan we already have.
                 sub[key] = {"seconds": 0.0, "error": None, "status": None,
-                            "skipped": f"relaxation bound already known ({bounds.source})"}
+                            "skipped": f"relaxation bound already known (from {relaxed_by})"}
                 continue
             res, secs, err = self._call(name, model, m, crit, seed, opts)
             sub[key] = _summary(model, res, secs, err, crit)
@@ -276,6 +276,8 @@ class AutoMethod(Method):
                 continue
             if crit == criterion:
                 bounds = tightest_bounds(bounds, res.bounds)
+                if res.bounds is not None and "relax" in res.bounds.source and res.plan is not None:
+                    relaxed_by = key
             new = [(lab if crit == criterion else lab.replace(name, key, 1), q)
                    for lab, q in method_seeds(name, res, model, m)]
             seeds += new

@@ -1,0 +1,134 @@
+"""The orchestration of ``auto``, with stand-ins for the candidate methods.
+
+Stand-ins replace the registry calls of :mod:`optdesign.solvers.auto`, so these
+tests pin auto's own logic (which sub-method runs, in which order, what is
+skipped, who wins) whether or not the real exchange and relaxation are in the
+build. The plans they hand out are plain random plans; truths are the criteria
+recomputed from the plans.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+import optdesign
+from optdesign import criteria as C
+from optdesign.criteria import Bounds
+from optdesign.evaluation import evaluate
+from optdesign.models import PlanarModel
+from optdesign.plan import Plan
+from optdesign.result import Result
+
+pytest.importorskip("casadi")
+
+from optdesign.solvers import auto as A  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tight() -> PlanarModel:
+    paper = optdesign.load_example("paper-6dof")
+    lim = np.radians([[-140, 0], [-60, 60], [-45, 90], [-180, 180], [0, 120], [0, 150]])
+    return PlanarModel(paper.link_lengths, lim[:, 0], lim[:, 1], paper.noise_std_m, name="tight")
+
+
+class Calls:
+    """Records (name, criterion, options) and answers with a random plan of the model."""
+
+    def __init__(self, bound_source: str = "relaxation", reject_options: bool = False) -> None:
+        self.log: list[tuple[str, str, dict]] = []
+        self.plans: list[np.ndarray] = []
+        self.bound_source = bound_source
+        self.reject_options = reject_options
+
+    def __call__(self, name: str, model: Any, m: int, criterion: str, seed: Any,
+                 options: dict | None = None) -> tuple[Result | None, float, str | None]:
+        options = dict(options or {})
+        self.log.append((name, criterion, options))
+        if self.reject_options and options:
+            return None, 0.0, "InvalidInputError: Unknown option(s)"
+        q = model.random_poses(m, np.random.default_rng(len(self.log)))
+        self.plans.append(q)
+        hb = optdesign.evaluation.default_bounds(model, m)
+        b = Bounds(hb.log_det_max, hb.a_min, self.bound_source)
+        plan = Plan(q, model.joint_names, model.name, name)
+        return Result(plan, "converged", "stand-in", name, criterion, evaluate(model, plan, b), b), 0.0, None
+
+
+def _value(model: PlanarModel, q: np.ndarray, criterion: str) -> float:
+    M = C.information_matrix(model.weighted_jacobian(q))
+    return C.log_det(M) if criterion == "D" else -C.a_value(M, model.param_scales)
+
+
+@pytest.mark.parametrize("criterion", ["D", "A"])
+def test_order_cross_criterion_and_relax_skipped(tight: PlanarModel, criterion: str,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = Calls()
+    monkeypatch.setattr(A, "call_method", calls)
+    res = optdesign.design(tight, poses=12, method="auto", criterion=criterion, seed=0,
+                           time_budget=None)
+    names = [(n, c) for n, c, _ in calls.log]
+    # For A, the D design comes first; the relaxation is not solved a second time.
+    assert names == ([("exchange", "D")] if criterion == "A" else []) + [("exchange", criterion)]
+    assert "relaxation bound already known" in res.info["sub_methods"]["relax"]["skipped"]
+    # Under Rule 2, the candidate method is asked for vertex candidates.
+    assert all(o.get("candidates") == ("vertices",) for _, _, o in calls.log)
+    # The result is at least as good as every plan handed out, and NLP-polished.
+    assert all(_value(tight, res.plan.q, criterion) >= _value(tight, q, criterion) for q in calls.plans)
+    assert res.info["winner"]["method"] == "nlp"
+    assert res.info["sub_methods"]["nlp"]["n_runs"] >= 2
+
+
+def test_options_rejected_by_a_method_fall_back_to_its_defaults(tight: PlanarModel,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = Calls(bound_source="hadamard", reject_options=True)
+    monkeypatch.setattr(A, "call_method", calls)
+    res = optdesign.design(tight, poses=12, method="auto", seed=0, time_budget=None)
+    assert [(n, o) for n, _, o in calls.log] == [
+        ("exchange", {"candidates": ("vertices",), "starts": 2}), ("exchange", {}),
+        ("relax", {"candidates": ("vertices",), "starts": 2}), ("relax", {})]
+    assert res.info["sub_methods"]["relax"]["status"] == "converged"
+
+
+def test_time_budget_skips_further_methods(tight: PlanarModel, monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = Calls(bound_source="hadamard")
+    monkeypatch.setattr(A, "call_method", calls)
+    res = optdesign.design(tight, poses=12, method="auto", seed=0, time_budget=0.0)
+    assert [n for n, _, _ in calls.log] == ["exchange"]
+    assert "time budget" in res.info["sub_methods"]["relax"]["skipped"]
+
+
+def test_user_options_are_passed_verbatim(tight: PlanarModel, monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = Calls()
+    monkeypatch.setattr(A, "call_method", calls)
+    optdesign.design(tight, poses=12, method="auto", seed=0, methods=("exchange",),
+                     exchange_options={"starts": 5})
+    assert calls.log == [("exchange", "D", {"starts": 5})]
+
+
+def test_wide_limits_keep_the_methods_defaults() -> None:
+    model = PlanarModel([1.0, 0.7, 0.5], [-np.pi] * 3, [np.pi] * 3, 1e-4, name="free")
+    assert A.default_sub_options("exchange", model) == {}
+    # The planar base joint does not move M: its range does not count as narrow.
+    paper = optdesign.load_example("paper-6dof")
+    free = np.array([True] + [False] * 5)
+    assert A.default_sub_options("exchange", paper, free) == {}
+    assert A.default_sub_options("exchange", paper) == {"candidates": ("vertices",), "starts": 2}
+
+
+def test_seed_at_bound_wins_unpolished(tight: PlanarModel, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A method plan that reaches the certified bound is returned as is, named as the winner."""
+    best = optdesign.design(tight, poses=12, method="nlp", seed=0, n_starts=3, seed_methods=())
+    ld, a = _value(tight, best.plan.q, "D"), -_value(tight, best.plan.q, "A")
+
+    def call(name: str, model: Any, m: int, criterion: str, seed: Any, options: Any = None):
+        b = Bounds(ld, a, "relaxation")   # pretend a relaxation certified this plan
+        plan = Plan(best.plan.q, model.joint_names, model.name, name)
+        return Result(plan, "optimal", "stand-in", name, criterion, evaluate(model, plan, b), b), 0.0, None
+
+    monkeypatch.setattr(A, "call_method", call)
+    res = optdesign.design(tight, poses=12, method="auto", seed=0)
+    assert res.status == "optimal" and res.info["winner"] == {"method": "exchange"}
+    np.testing.assert_array_equal(res.plan.q, best.plan.q)
