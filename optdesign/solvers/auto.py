@@ -62,6 +62,8 @@ _DEFAULTS: dict[str, Any] = {
 
 #: Random NLP starts when no candidate method is in this build (so that auto still searches).
 _FALLBACK_STARTS = 8
+#: Random NLP starts after the candidate methods when no joint is narrower than pi.
+_EXTRA_STARTS = 2
 
 
 def _summary(model: KinematicModel, res: Result | None, secs: float, err: str | None,
@@ -141,8 +143,9 @@ class AutoMethod(Method):
         Per seed, NLP starts that keep the seed's narrow joints (range < pi) and
         redraw its wide ones: see :func:`wide_joint_variants`.
     n_starts : int, optional
-        Extra random NLP starts after the seeded polish (default 0, or 8 when
-        no candidate method is available).
+        Extra random NLP starts after the seeded polish (default: 0 under Rule 2,
+        2 when no joint that moves M is narrower than pi, 8 when no candidate
+        method is available).
     time_budget : float or None, default 1.0
         Seconds auto aims at: the pattern, the first candidate method and the
         polish of its plans always run; a further candidate method starts only
@@ -287,7 +290,16 @@ class AutoMethod(Method):
             done = polish_batch(pending)
         n_starts = opts["n_starts"]
         if n_starts is None:
-            n_starts = 0 if any(lab not in ("pattern", "rule2") for lab, _ in seeds) else _FALLBACK_STARTS
+            if not any(lab not in ("pattern", "rule2") for lab, _ in seeds):
+                n_starts = _FALLBACK_STARTS
+            else:
+                # Without narrow joints the NLP landscape is benign (on the paper robot every
+                # random start reaches the optimum), so a couple of random starts are cheap
+                # insurance against a candidate set too coarse for the robot.
+                from .nlp import get_engine
+
+                free = get_engine(model, m, criterion).free_joints
+                n_starts = 0 if default_sub_options("exchange", model, free) else _EXTRA_STARTS
         if not done and (n_starts or not runs):
             polish_batch([], [Start(model.random_poses(m, rng), f"random[{i}]", "cold")
                               for i in range(max(1, int(n_starts)))])
