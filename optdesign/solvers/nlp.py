@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..criteria import Bounds, a_value, information_matrix, log_det
-from ..errors import InvalidInputError
+from ..errors import InvalidInputError, OptdesignError
 from ..evaluation import evaluate
 from ..models import KinematicModel
 from ..plan import Plan
@@ -536,8 +536,8 @@ def pattern_seeds(model: KinematicModel, m: int | None, criterion: str, seed: in
     if pattern_plan is not None:
         try:
             res = pattern_plan(model, poses=m)
-        except (InvalidInputError, ValueError, NotImplementedError):
-            res = None
+        except (OptdesignError, ValueError, NotImplementedError):
+            res = None     # e.g. not a planar chain: no pattern, and no seed from it
     else:
         res, _, _ = call_method("pattern", model, m, criterion, seed)
     seeds: list[tuple[str, Array]] = []
