@@ -220,8 +220,8 @@ def test_certified_bound_never_below_any_plan(method: str, problem: str, criteri
 @pytest.mark.parametrize("method", METHODS)
 def test_deterministic_for_a_fixed_seed(method: str, problem: str, criterion: str) -> None:
     k = problems()[problem]
-    a = solve(method, problem, criterion, seed=5)
-    b = optdesign.design(k.model, poses=k.poses, method=method, criterion=criterion, seed=5)
+    a = solve(method, problem, criterion)      # the contract's run (seed 0), reused
+    b = optdesign.design(k.model, poses=k.poses, method=method, criterion=criterion, seed=0)
     assert a.status == b.status
     if a.plan is None:
         assert b.plan is None
