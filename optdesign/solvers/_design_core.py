@@ -668,8 +668,8 @@ def exchange(blocks: Array, k: int, criterion: str = "D", scales: Array | None =
     Starts: the given ``init`` designs, then a greedy build-up, then greedy
     build-ups from a few random points (seeded by ``rng``). Each start is
     exchanged to a local optimum (no swap improves by more than ``tol``,
-    absolute in log det, relative in A), first on ``M + ridge I`` while it is
-    singular, then on M itself. The best design over all starts is returned.
+    absolute in log det, relative in A): first by D-exchange on ``M + ridge I``
+    (every D start; A starts only while singular), then by the criterion on M itself. The best design over all starts is returned.
 
     Parameters
     ----------
@@ -698,7 +698,13 @@ def exchange(blocks: Array, k: int, criterion: str = "D", scales: Array | None =
             starts_list.append(rng.choice(pool, size=k, replace=False))
     total, limit, vals, finals = 0, False, [], []
     for d0 in starts_list:
-        d, s1, h1 = _exchange_one(blocks, d0, criterion, scales, ridge, pool, max_swaps, tol)
+        d, s1, h1 = d0, 0, False
+        if criterion == "D" or _inverse(C.information_matrix(blocks[d0])) is None:
+            # The ridge pass is D-exchange on M + ridge I (for D it also reaches better optima
+            # than the plain pass alone). For A only a singular start takes it: A-scores on the
+            # ridge are dominated by 1/ridge and ill-conditioned, and cycled for the full swap
+            # budget (1000 swaps, 15 s on a 2-link arm) without improving.
+            d, s1, h1 = _exchange_one(blocks, d0, "D", scales, ridge, pool, max_swaps, tol)
         d, s2, h2 = _exchange_one(blocks, d, criterion, scales, 0.0, pool, max_swaps, tol)
         total += s1 + s2
         limit |= h1 or h2
