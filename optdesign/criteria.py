@@ -53,16 +53,30 @@ def information_matrix(blocks: NDArray[np.float64],
     return np.einsum("k,kri,krj->ij", np.asarray(weights, dtype=float), b, b)
 
 
+#: Smallest pivot accepted in the Cholesky factor of the correlation form of M. Its square
+#: bounds the smallest eigenvalue of the correlation matrix: below 1e-14 (a condition number
+#: past 1e14) double precision cannot tell M from a singular matrix.
+PIVOT_TOL = 1e-7
+
+
 def _cholesky(M: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """Lower Cholesky factor of M, or None when M is not numerically positive definite.
+
+    The test is made on the correlation form ``D^-1/2 M D^-1/2`` (D = diag M), so it does not
+    depend on the units of the parameters.
+    """
+    M = np.asarray(M, dtype=float)
+    d = np.diag(M)
+    if not np.all(np.isfinite(M)) or np.any(d <= 0):
+        return None
+    s = np.sqrt(d)
     try:
-        L = np.linalg.cholesky(M)
+        L = np.linalg.cholesky(M / s[:, None] / s[None, :])
     except np.linalg.LinAlgError:
         return None
-    d = np.diag(L)
-    # A numerically singular M can still factor with a tiny pivot: reject it.
-    if not np.all(np.isfinite(d)) or d.min() <= 1e-12 * max(d.max(), 1e-300):
+    if np.diag(L).min() < PIVOT_TOL:
         return None
-    return L
+    return L * s[:, None]
 
 
 def log_det(M: NDArray[np.float64]) -> float:

@@ -151,3 +151,20 @@ def test_rho_uses_position_rows_only_and_averages_markers(rng):
     J2 = two.jacobian(q)
     per_marker = [np.einsum("kri,ij,krj->k", J2[:, s, :], C2, J2[:, s, :]) for s in (slice(0, 3), slice(3, 6))]
     np.testing.assert_allclose(position_error_rms(two, C2, q) ** 2, (per_marker[0] + per_marker[1]) / 2, rtol=1e-12)
+
+
+def test_folded_arm_is_singular_whatever_the_units(rng):
+    # Every link folded onto the same line in every pose: dth_i all move the tip the same way.
+    from optdesign import PlanarModel
+
+    for sigma in (1e-6, 1e-4, 1.0):
+        model = PlanarModel([1.0, 0.7, 0.5], [-np.pi] * 3, [np.pi] * 3, sigma)
+        q = np.zeros((9, 3))
+        q[:, 0] = rng.uniform(-np.pi, np.pi, 9)
+        M = C.information_matrix(model.weighted_jacobian(q))
+        assert C.log_det(M) == -np.inf
+        with pytest.raises(NotIdentifiableError):
+            C.covariance(M)
+    # and a well-conditioned M of tiny magnitude is still regular
+    A = rng.normal(size=(20, 4)) * 1e-9
+    assert np.isfinite(C.log_det(A.T @ A))
