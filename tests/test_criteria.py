@@ -168,3 +168,14 @@ def test_folded_arm_is_singular_whatever_the_units(rng):
     # and a well-conditioned M of tiny magnitude is still regular
     A = rng.normal(size=(20, 4)) * 1e-9
     assert np.isfinite(C.log_det(A.T @ A))
+
+
+@pytest.mark.parametrize("unit", [1e-6, 1.0, 1e6])
+def test_exactly_rank_deficient_matrix_is_singular_in_any_units(rng, unit):
+    # Column 4 is a combination of columns 1 and 2: rank 3 in exact arithmetic; rounding
+    # leaves a pivot ~1e-8 that a loose test took for a regular matrix (log det finite).
+    A = rng.normal(size=(20, 3)) * unit
+    M = np.column_stack([A, A[:, 0] / 3 + 0.7 * A[:, 1]])
+    M = M.T @ M
+    assert C.log_det(M) == -np.inf
+    assert C.a_value(M, np.ones(4)) == np.inf
