@@ -48,9 +48,14 @@ def information_matrix(blocks: NDArray[np.float64],
     b = np.asarray(blocks, dtype=float)
     if b.ndim == 2:
         b = b[:, None, :]
+    m, r, p = b.shape
+    flat = b.reshape(m * r, p)
+    # One BLAS product (einsum with three operands does not reach BLAS and was the hot spot
+    # of the relaxation: 2.4 s of 8.7 s on a UR5).
     if weights is None:
-        return np.einsum("kri,krj->ij", b, b)
-    return np.einsum("k,kri,krj->ij", np.asarray(weights, dtype=float), b, b)
+        return flat.T @ flat
+    w = np.repeat(np.asarray(weights, dtype=float), r)
+    return (flat * w[:, None]).T @ flat
 
 
 #: Smallest pivot accepted in the Cholesky factor of the correlation form of M. Its square

@@ -252,7 +252,7 @@ def _relax(Bn: Array, crit: str, scales: Array, solver: str, tol: float, max_ite
 @core.with_single_blas_thread
 def select(blocks: Array | Sequence[Array], k: int, criterion: str = "D",
            scales: Array | None = None, method: str = "auto", seed: int | None = None, *,
-           starts: int = 8, relax_solver: str = "numpy", tol: float = 1e-9,
+           starts: int = 8, relax_solver: str = "numpy", tol: float = 1e-7,
            max_iter: int = 2000, max_swaps: int = 1000, pool_size: int = 2000) -> SelectResult:
     """Choose k of N candidate blocks for a D- or A-optimal design, with a certificate.
 
@@ -279,7 +279,9 @@ def select(blocks: Array | Sequence[Array], k: int, criterion: str = "D",
     relax_solver : {"numpy", "cvxpy"}
         Barrier Newton with column generation (numpy), or cvxpy + Clarabel.
     tol : float
-        Target Kiefer-Wolfowitz gap of the relaxation.
+        Target Kiefer-Wolfowitz gap of the relaxation. The bound is valid for any gap
+        (it includes it); 1e-7 loosens the D-efficiency figure by about 1e-7/p and halves
+        the Newton steps of 1e-9 (0.9 s instead of 1.5 s for 1000 UR5 candidates).
     max_iter, max_swaps : int
         Caps on Newton steps and exchange swaps (status ``"user_limit"`` when hit).
     pool_size : int
@@ -526,7 +528,7 @@ def _certify_box(jacn: Callable[[Array], Array], lower: Array, upper: Array, q_c
 def continuous_design(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: Array, B: Array,
                       k: int, crit: str, sc: Array, meth: str, rng: np.random.Generator, *,
                       box_rounds: int = 3, box_starts: int = 8, polish: bool = True,
-                      starts: int = 8, tol: float = 1e-9, max_iter: int = 2000,
+                      starts: int = 8, tol: float = 1e-7, max_iter: int = 2000,
                       max_swaps: int = 1000, pool_size: int = 2000, polish_designs: int = 3,
                       where: str = "select_continuous") -> SelectResult:
     """The pipeline of :func:`select_continuous` on given candidates (inputs already checked).
@@ -592,7 +594,7 @@ def select_continuous(jac_fn: Callable[[Array], Array], lower: Array, upper: Arr
                       seed: int | None = None, *, n_candidates: int = 2000,
                       kinds: Sequence[str] = KINDS, candidates: Array | None = None,
                       box_rounds: int = 3, box_starts: int = 8, polish: bool = True,
-                      starts: int = 8, tol: float = 1e-9, max_iter: int = 2000,
+                      starts: int = 8, tol: float = 1e-7, max_iter: int = 2000,
                       max_swaps: int = 1000, pool_size: int = 2000) -> SelectResult:
     """Choose k poses in a box for a D- or A-optimal design, given only a Jacobian callable.
 

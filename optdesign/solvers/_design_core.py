@@ -191,14 +191,14 @@ def _newton_barrier(B: Array, w0: Array, criterion: str, scales: Array, tol: flo
         if criterion == "D":
             sens = np.einsum("ij,ij->i", X, X).reshape(a, r).sum(axis=1)
             grad = -sens
-            H = np.einsum("iajb,iajb->ij", K, K)
+            H = (K * K).sum(axis=(1, 3))
             ref = float(p)
         else:
             Y = Bf @ ((Li.T @ Li) * scales[None, :])           # rows of B M^-1 S
             sens = fscale * np.einsum("ij,ij->i", Y, Y).reshape(a, r).sum(axis=1)
             grad = -sens
             T = (Y @ Y.T).reshape(a, r, a, r)                 # B_i W B_j^T
-            H = 2.0 * fscale * np.einsum("iajb,iajb->ij", K, T)
+            H = 2.0 * fscale * (K * T).sum(axis=(1, 3))
             ref = float(sens @ w)                             # = f(w)
         gF = grad - mu / w
         Kmat = H + np.diag(mu / w ** 2)
