@@ -10,6 +10,7 @@ from ._common import add_json_argument, add_robot_arguments, print_json, robot_f
 HELP = "design the measurement poses for a robot"
 EXAMPLE = """optdesign solve --example paper-6dof --method auto --json
 optdesign solve ROBOT.toml --poses 12 --criterion A --out plan.csv
+optdesign solve --example ur5 --poses 12..30:6 --out plan.csv   # a sweep: plan-m12.csv, plan-m18.csv, ...
 optdesign solve --example paper-6dof --out plan.yaml     # FIGAROH calibration configurations"""
 
 
@@ -18,22 +19,41 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", default="auto", help="design method (default auto; "
                    "see optdesign.available_methods())")
     p.add_argument("--criterion", default="D", choices=["D", "A"], help="optimality criterion (default D)")
-    p.add_argument("--poses", metavar="M", help="number of poses (default: the method's choice)")
+    p.add_argument("--poses", metavar="M", help="number of poses (default: the method's choice); "
+                   "a sweep as A..B (every count), A..B:STEP or a list 12,20,30")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--out", metavar="PLAN", help="write the plan to this file (.csv, .json, or .yaml for FIGAROH)")
     p.add_argument("--degrees", action="store_true", help="write CSV in degrees (_deg columns), JSON as q_deg")
     add_json_argument(p)
 
 
-def parse_poses(text: str | None) -> int | None:
+def parse_poses(text: str | None) -> list[int | None]:
+    """``--poses``: nothing, one count, a range ``A..B`` / ``A..B:STEP``, or a list ``A,B,C``."""
     from ..errors import InvalidInputError
 
     if text is None:
-        return None
+        return [None]
+    msg = (f"--poses must be an integer, a range A..B or A..B:STEP, or a list A,B,C of integers; "
+           f"got {text!r}.")
     try:
-        return int(text)
+        if ".." not in text:
+            return [int(v) for v in text.split(",")]
+        span, _, step = text.partition(":")
+        a, _, b = span.partition("..")
+        lo, hi, st = int(a), int(b), int(step) if step else 1
     except ValueError:
-        raise InvalidInputError(f"--poses must be an integer; got {text!r}.") from None
+        raise InvalidInputError(msg) from None
+    if lo > hi or st < 1:
+        raise InvalidInputError(f"--poses range {text!r} must go up (A <= B) by a step >= 1.")
+    return list(range(lo, hi + 1, st))
+
+
+def sweep_path(path: str, m: int) -> str:
+    """``plan.csv`` -> ``plan-m12.csv``: one file per pose count of a sweep."""
+    from pathlib import Path
+
+    p = Path(path)
+    return str(p.with_name(f"{p.stem}-m{m}{p.suffix}"))
 
 
 def write_plan(plan, path: str, degrees: bool = False) -> str:  # noqa: ANN001
@@ -44,17 +64,28 @@ def write_plan(plan, path: str, degrees: bool = False) -> str:  # noqa: ANN001
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..design import design
-    from ..evaluation import format_evaluation
-    from ..result import STATUSES
-
+    counts = parse_poses(args.poses)
     if args.out:
         from ..export import check_plan_output
 
         check_plan_output(args.out, degrees=args.degrees)  # fail before solving, not after
     model = robot_from_args(args)
-    res = design(model, poses=parse_poses(args.poses), method=args.method,
-                 criterion=args.criterion, seed=args.seed)
+    if len(counts) > 1:
+        return _run_sweep(args, model, counts)
+    return _run_one(args, model, counts[0])
+
+
+def _solve(args: argparse.Namespace, model, poses: int | None):  # noqa: ANN001, ANN202
+    from ..design import design
+
+    return design(model, poses=poses, method=args.method, criterion=args.criterion, seed=args.seed)
+
+
+def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa: ANN001
+    from ..evaluation import format_evaluation
+    from ..result import STATUSES
+
+    res = _solve(args, model, poses)
     if args.out and res.plan is not None:
         write_plan(res.plan, args.out, args.degrees)
     if args.json:
@@ -77,4 +108,48 @@ def run(args: argparse.Namespace) -> int:
             print(f"plan written to {args.out}")
     if not res.success:
         sys.stderr.write(f"optdesign solve: status {res.status}: {res.message}\n")
+    return 0
+
+
+def _run_sweep(args: argparse.Namespace, model, counts: list[int]) -> int:  # noqa: ANN001
+    """One design per pose count: how precision and efficiency grow with what a user affords."""
+    import numpy as np
+
+    from .._progress import Progress
+    from ..evaluation import format_std
+
+    rows, results = [], []
+    with Progress(len(counts), "solve") as bar:
+        for m in counts:
+            res = _solve(args, model, m)
+            out = None
+            if args.out and res.plan is not None:
+                out = sweep_path(args.out, m)
+                write_plan(res.plan, out, args.degrees)
+            d = res.to_dict()
+            d["out"] = out
+            results.append(d)
+            rows.append((m, res))
+            bar.update()
+    if args.json:
+        print_json({"robot": model.name, "method": args.method, "criterion": args.criterion,
+                    "poses": counts, "results": results})
+        return 0
+    kinds = np.array(model.param_kinds)
+    print(f"robot {model.name!r}, method {args.method}, criterion {args.criterion}: "
+          f"{len(counts)} pose counts")
+    print(f"  {'poses':>5}  {'status':<11} {'D-eff':>8} {'A-eff':>8}  {'bound':<10} "
+          f"{'worst length std':>16} {'worst angle std':>16} {'time s':>7}")
+    for m, res in rows:
+        ev = res.evaluation
+        def worst(kind: str) -> str:
+            if ev is None or not np.any(kinds == kind):
+                return "-"
+            return " ".join(format_std(float(ev.std[kinds == kind].max()), kind))
+        eff = lambda v: "-" if v is None else f"{v:.4f}"  # noqa: E731
+        print(f"  {m:>5}  {res.status:<11} {eff(ev and ev.d_efficiency):>8} {eff(ev and ev.a_efficiency):>8}  "
+              f"{(ev.bounds.source if ev is not None and ev.bounds is not None else '-'):<10} "
+              f"{worst('length'):>16} {worst('angle'):>16} {res.solve_time_s:>7.2f}")
+    if args.out:
+        print(f"plans written to {sweep_path(args.out, counts[0])} ... {sweep_path(args.out, counts[-1])}")
     return 0

@@ -1,0 +1,61 @@
+"""`optdesign solve`: the pattern plan of the paper's robot, sweeps over pose counts, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from optdesign import load_example, load_plan
+from optdesign.cli import main
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_solve_paper_6dof_json_is_table1(capsys):
+    code, out, _ = run(capsys, "solve", "--example", "paper-6dof", "--json")
+    assert code == 0
+    d = json.loads(out)
+    assert d["status"] == "optimal" and d["method"] == "auto" and d["n_poses"] == 12
+    assert [round(np.degrees(d["std"][f"dth_{i}"]) * 1e3, 2) for i in range(1, 7)] == \
+        [1.18, 1.50, 1.65, 2.07, 2.76, 4.13]
+    assert d["eq4_residual"] <= 1e-9 and d["d_efficiency"] == pytest.approx(1.0, abs=1e-9)
+    m = load_example("paper-6dof")
+    q = np.array(d["q"])
+    assert np.all(q >= m.lower - 1e-12) and np.all(q <= m.upper + 1e-12)
+
+
+def test_sweep_writes_one_plan_per_count_and_std_falls_as_one_over_sqrt_m(tmp_path, capsys):
+    out_path = tmp_path / "plan.csv"
+    code, out, _ = run(capsys, "solve", "--example", "paper-6dof", "--method", "pattern",
+                       "--poses", "12..36:12", "--out", str(out_path), "--json")
+    assert code == 0
+    d = json.loads(out)
+    assert d["poses"] == [12, 24, 36]
+    for m, res in zip(d["poses"], d["results"]):
+        assert res["n_poses"] == m and res["status"] == "optimal"
+        # D-optimal planar plans of m poses: every link length std is sigma / sqrt(m)
+        assert res["std"]["dl_1"] == pytest.approx(1e-4 / np.sqrt(m), rel=1e-9)
+        assert load_plan(res["out"]).n_poses == m
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plan-m12.csv", "plan-m24.csv", "plan-m36.csv"]
+
+
+def test_sweep_table_lists_each_count(capsys):
+    code, out, _ = run(capsys, "solve", "--example", "paper-6dof", "--method", "pattern", "--poses", "12,24")
+    assert code == 0
+    lines = [ln.split() for ln in out.splitlines() if ln.strip()[:2] in ("12", "24")]
+    assert [ln[0] for ln in lines] == ["12", "24"]
+    assert lines[0][4] == "hadamard" and lines[0][5] == "0.0289"
+
+
+@pytest.mark.parametrize("poses, fragment", [("30..12", "must go up"), ("a..b", "--poses must be"),
+                                            ("12;20", "--poses must be"), ("3", "Too few poses")])
+def test_bad_poses_exit_2_with_one_line(capsys, poses, fragment):
+    code, out, err = run(capsys, "solve", "--example", "paper-6dof", "--poses", poses)
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and fragment in err
