@@ -28,10 +28,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..patterns import pattern_plan
     from ..patterns.explain import chain_text, free_angles_text, permutation_text
-    from .solve import parse_poses, write_plan
+    from .solve import parse_count, write_plan
 
     model = robot_from_args(args)
-    res = pattern_plan(model, parse_poses(args.poses), family=args.family)
+    res = pattern_plan(model, parse_count(args.poses), family=args.family)
     plan = res.plan if res.plan is not None else res.rule2_plan
     if args.out and plan is not None:
         write_plan(plan, args.out, args.degrees)

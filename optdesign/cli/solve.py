@@ -48,6 +48,16 @@ def parse_poses(text: str | None) -> list[int | None]:
     return list(range(lo, hi + 1, st))
 
 
+def parse_count(text: str | None) -> int | None:
+    """``--poses`` of a command that takes one count (or none)."""
+    from ..errors import InvalidInputError
+
+    counts = parse_poses(text)
+    if len(counts) != 1:
+        raise InvalidInputError(f"--poses takes one integer here; got {text!r}.")
+    return counts[0]
+
+
 def sweep_path(path: str, m: int) -> str:
     """``plan.csv`` -> ``plan-m12.csv``: one file per pose count of a sweep."""
     from pathlib import Path
