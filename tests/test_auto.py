@@ -108,14 +108,17 @@ def test_user_options_are_passed_verbatim(tight: PlanarModel, monkeypatch: pytes
     assert calls.log == [("exchange", "D", {"starts": 5})]
 
 
-def test_wide_limits_keep_the_methods_defaults() -> None:
+def test_wide_limits_keep_the_methods_candidates_without_their_polish() -> None:
+    wide = {"polish": False, "starts": 4}       # auto's NLP polishes the plan itself
     model = PlanarModel([1.0, 0.7, 0.5], [-np.pi] * 3, [np.pi] * 3, 1e-4, name="free")
-    assert A.default_sub_options("exchange", model) == {}
+    assert A.default_sub_options("exchange", model) == wide
+    assert not A.narrow_joints(model).any()
     # The planar base joint does not move M: its range does not count as narrow.
     paper = optdesign.load_example("paper-6dof")
     free = np.array([True] + [False] * 5)
-    assert A.default_sub_options("exchange", paper, free) == {}
+    assert A.default_sub_options("exchange", paper, free) == wide
     assert A.default_sub_options("exchange", paper) == {"candidates": ("vertices",), "starts": 2}
+    assert A.default_sub_options("nlp", paper) == {}
 
 
 def test_seed_at_bound_wins_unpolished(tight: PlanarModel, monkeypatch: pytest.MonkeyPatch) -> None:

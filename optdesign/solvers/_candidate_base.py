@@ -30,7 +30,7 @@ OPTIONS: dict[str, Any] = {
     "polish": True,
     "box_rounds": 3,
     "box_starts": 8,
-    "tol": 1e-9,
+    "tol": 1e-7,
     "max_iter": 2000,
     "max_swaps": 1000,
     "pool_size": 2000,
@@ -66,7 +66,7 @@ class CandidateMethod(Method):
 
         Options: ``n_candidates`` (2000), ``candidates`` (kinds: "grid", "vertices",
         "random"), ``starts`` (8), ``polish`` (True), ``box_rounds`` (3),
-        ``box_starts`` (8), ``tol`` (1e-9), ``max_iter``, ``max_swaps``, ``pool_size``.
+        ``box_starts`` (8), ``tol`` (1e-7, the KW gap of the relaxation), ``max_iter``, ``max_swaps``, ``pool_size``.
         """
         from ..candidates import make_candidates
         from ..evaluation import default_bounds, evaluate
