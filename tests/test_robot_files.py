@@ -67,3 +67,21 @@ def test_malformed_robot_files_raise_one_clear_error(tmp_path, edit, fragment):
 def test_missing_robot_file(tmp_path):
     with pytest.raises(RobotFileError, match="does not exist"):
         load_robot(tmp_path / "none.toml")
+
+
+def test_shipped_fig1_plans_give_the_papers_worst_cases():
+    # rho depends on q2 only for the 2-link arm: a fine q2 sweep finds the worst case.
+    from optdesign import criteria as C
+    from optdesign import load_plan
+    from optdesign.evaluation import position_error_rms
+
+    arm = load_example("paper-2dof")
+    q = np.column_stack([np.zeros(3601), np.radians(np.linspace(-180, 180, 3601))])
+    worst = {}
+    for name in ("paper-2dof-set1", "paper-2dof-set2"):
+        plan = load_plan(name)
+        assert plan.robot == "paper-2dof"
+        cov = C.covariance(C.information_matrix(arm.weighted_jacobian(plan.q)))
+        worst[name] = position_error_rms(arm, cov, q).max() * 1e3
+    assert round(worst["paper-2dof-set1"], 2) == 2.29
+    assert round(worst["paper-2dof-set2"], 2) == 0.14
