@@ -220,3 +220,16 @@ def test_batched_forward_equals_the_reference_forward():
         ref = forward(model.ops, list(q.T), list(p), NUMPY)
         assert np.allclose(forward_batched(model.ops, q, p), ref[:, :3], atol=1e-13)
         assert np.allclose(model.flange(q, p), ref, atol=1e-13)
+
+
+def test_joint_positions_are_a_rigid_skeleton_ending_at_the_marker():
+    import optdesign
+
+    ur5 = optdesign.load_example("ur5")
+    q = ur5.random_poses(20, np.random.default_rng(3))
+    pts = ur5.joint_positions(q)
+    assert pts.shape[0] == 20 and pts.shape[2] == 3
+    np.testing.assert_allclose(pts[:, -1], ur5.measure(q)[:, :3], atol=1e-12)
+    seg = np.linalg.norm(np.diff(pts, axis=1), axis=2)      # link lengths do not depend on the pose
+    np.testing.assert_allclose(seg, np.broadcast_to(seg[0], seg.shape), atol=1e-12)
+    assert seg.sum(axis=1)[0] > 0.8                         # a UR5 is longer than 0.8 m stretched

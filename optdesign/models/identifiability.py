@@ -285,6 +285,10 @@ class BaseParameterModel(KinematicModel):
     def description(self) -> str:
         return str(getattr(self.full, "description", ""))
 
+    def joint_positions(self, q: Any) -> NDArray[np.float64]:
+        """The full model's arm points (for drawing); see ``SerialModel.joint_positions``."""
+        return self.full.joint_positions(q)  # type: ignore[attr-defined]
+
     def information_diagonal_per_pose(self) -> NDArray[np.float64] | None:
         # Kept columns are the full model's columns, so a pose-independent diagonal carries over.
         d = self.full.information_diagonal_per_pose()

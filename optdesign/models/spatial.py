@@ -435,6 +435,19 @@ class SerialModel(KinematicModel):
         T[:, 3, 3] = 1.0
         return T
 
+    def joint_positions(self, q: Any) -> NDArray[np.float64]:
+        """Points (m, k, 3) of the nominal arm at poses q: the base, each joint, the flange, the marker.
+
+        For drawing the poses as arm silhouettes (:func:`optdesign.plot.plot_poses`).
+        """
+        q = self._q(q)
+        joint_ops = [i for i, op in enumerate(self.ops) if op.joint >= 0]
+        cuts = [joint_ops[0]] + [i + 1 for i in joint_ops] + [len(self.ops)]
+        pts = [forward_batched(self.ops[:c], q, None)[:, :, 3] for c in cuts]
+        if self.measurement == "position":
+            pts.append(self.measure(q)[:, :3])
+        return np.stack(pts, axis=1)
+
     def _marker_points(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         mk = np.array(self.markers)
         if self.marker_params:
