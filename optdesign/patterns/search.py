@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._validation import check_choice, check_int, readonly
-from ..criteria import eq4_residual
+from ..criteria import eq4_residual, information_matrix, log_det
 from ..errors import InvalidInputError
 from ..models import KinematicModel, PlanarModel
 from ..plan import Plan
@@ -425,6 +425,25 @@ def _split(target: int, counts: list[int]) -> list[int] | None:
     return sorted(out, reverse=True)
 
 
+def _prune(model: KinematicModel, q: NDArray[np.float64], m: int) -> NDArray[np.float64]:
+    """The m rows of ``q`` left by greedy D-optimal deletion (drop the row whose loss of log det is least).
+
+    Under Rule 2 a requested pose count may not be reachable by the constructions; the
+    Rule-2 seed of the next larger reachable count, pruned, keeps the numerical
+    designers' seed at the count the user asked for.
+    """
+    B = model.weighted_jacobian(q)
+    keep = list(range(q.shape[0]))
+    A = np.einsum("kri,krj->kij", B, B)
+    M = A.sum(axis=0)
+    while len(keep) > m:
+        losses = [log_det(M - A[k]) for k in keep]
+        k = keep[int(np.argmax(losses))]
+        M = M - A[k]
+        keep.remove(k)
+    return q[keep]
+
+
 @lru_cache(maxsize=1024)
 def _reachable(counts: tuple[int, ...], limit: int) -> tuple[int, ...]:
     """Sums of ``counts`` (repeats allowed) up to ``limit``: Property 1's reachable pose counts."""
@@ -550,12 +569,18 @@ def pattern_plan(robot: PlanarModel | str, poses: int | None = None, *, family: 
         if not narrow:
             return PatternResult("infeasible", None, None, (), (), (), (), MappingProxyType({}),
                                  reachable, tuple(counts), limit, (), msg, model)
-        split = [smallest]
+        above = [v for v in _reachable(tuple(counts), max(limit, 2 * poses)) if v >= poses]
+        split = _split(above[0], counts) if above else [smallest]
 
     built = {c: _build_part(gens[c], model, ranges) for c in set(split)}
     parts = tuple(built[c] for c in split)
     q = np.concatenate([p.q for p in parts], axis=0)
     source = "pattern " + " + ".join(p.decomposition for p in parts)
+    pruned_from = 0
+    if narrow and poses is not None and q.shape[0] > poses:
+        pruned_from = q.shape[0]
+        q = _prune(model, q, poses)
+        source += f", pruned from {pruned_from} to {poses} poses by greedy D-optimal deletion"
     plan = Plan(q, names, robot=model.name, source=source)
     first = parts[0]
     common = dict(decomposition=tuple(p.decomposition for p in parts), permutation=first.order,
@@ -570,7 +595,10 @@ def pattern_plan(robot: PlanarModel | str, poses: int | None = None, *, family: 
                f"({plan.n_poses} poses, {source}) sets {', '.join(joints)} at "
                f"{'its' if len(joints) == 1 else 'their'} limits; "
                f"it violates {len(fails)} condition(s) of eq. (4).")
-        if poses is not None and sum(split) != poses:
+        if pruned_from:
+            msg += (f" ({poses} poses are not reachable by the constructions: the Rule-2 plan of "
+                    f"{pruned_from} poses was pruned to {poses} by greedy D-optimal deletion.)")
+        elif poses is not None and plan.n_poses != poses:
             msg += f" ({poses} poses are not reachable by the constructions; the seed has {plan.n_poses}.)"
         return PatternResult("rule2", None, plan.replace(source=source + " (Rule 2)"), joints, fails,
                              reachable_poses=(), message=msg, **common)
