@@ -5,21 +5,24 @@ criterion D, in one process pinned to one core:
 
 * N seeds from :func:`optdesign.patterns.spatial.parallel_subchain_seeds`
   (``others="spread"``: a Latin hypercube over the other joints) against N
-  uniform random seeds (``model.random_poses``), each set of seeds
+  uniform random seeds (``model.random_poses``), and N pattern seeds without
+  the random column shifts (``shift=False``: the seeds differ only in the
+  other joints and the pose order), repeated R times with fresh
+  randomness; each set of seeds
 
-  - unpolished: best and median log det of their information matrices;
+  - unpolished: best and median D-efficiency of the seeds;
   - polished by IPOPT (``design(model, m, method="nlp", initial=seeds,
-    n_starts=0, seed_methods=(), stop_at_bound=False)``): best log det, how
-    many starts reach the best value of either set within 1e-3 (relative
-    D-efficiency 0.999...), total time and the time until the first start
-    that reaches it (starts run in order);
+    n_starts=0, seed_methods=(), stop_at_bound=False)``): the best plan's
+    efficiency per repetition (best / worst over repetitions), the share of
+    all polished starts that end near the best (efficiency >= NEAR), seconds
+    per start and per set;
 
-* ``design(model, m, method="auto")`` for reference (its log det and time).
+* ``design(model, m, method="auto")`` for reference (its efficiency and time).
 
-D-efficiencies printed are relative to the best value found by any method at
-that (robot, m): ``exp((ld - best) / p)``.
+D-efficiencies are relative to the best plan found by any method at that
+(robot, m): ``exp((ld - best) / p)``, p the number of base parameters.
 
-Run:  python benchmarks/bench_parallel_seeds.py [--seeds 8] [--quick]
+Run:  python benchmarks/bench_parallel_seeds.py [--seeds 8] [--reps 3] [--quick]
 Writes benchmarks/results/parallel_seeds.json and prints a table.
 """
 
@@ -48,7 +51,7 @@ from optdesign.patterns.spatial import parallel_runs, parallel_subchain_seeds  #
 
 ROBOTS = ("ur5", "puma560")
 POSES = (12, 20, 30)
-REACH_TOL = 1e-3  # log det: a start "reaches" the best when within this (D-efficiency ratio 1 - 1e-3/p)
+NEAR = 0.999  # a start is "near the best" when its D-efficiency relative to the best plan is at least this
 
 
 def logdet(model: Any, q: np.ndarray) -> float:
@@ -62,83 +65,112 @@ def polish(model: Any, m: int, seeds: list[np.ndarray], seed: int) -> dict[str, 
     total = time.perf_counter() - t
     runs = res.info.get("runs", [])
     return {"log_det": logdet(model, res.plan.q), "seconds": total, "status": res.status,
-            "runs": [{"log_det": r["log_det"], "seconds": r["seconds"], "status": r["status"]}
+            "runs": [{"log_det": r["log_det"], "seconds": r["seconds"], "status": r["status"],
+                      "iterations": r["iterations"]}
                      for r in runs]}
 
 
-def reach(polished: dict[str, Any], best: float) -> tuple[int, float | None]:
-    """Starts within REACH_TOL of ``best`` and the cumulative time to the first of them."""
-    hits, t_first, t = 0, None, 0.0
-    for r in polished["runs"]:
-        t += r["seconds"]
-        ld = r["log_det"]
-        if ld is not None and np.isfinite(ld) and ld >= best - REACH_TOL:
-            hits += 1
-            if t_first is None:
-                t_first = t
-    return hits, t_first
+def start_stats(polished: list[dict[str, Any]], best: float, p: int) -> dict[str, Any]:
+    """Over all starts of all repetitions: efficiency quantiles, share near the best, time per start."""
+    effs, secs, iters, hits, to_best = [], [], [], 0, []
+    for pol in polished:
+        t, first = 0.0, None
+        for r in pol["runs"]:
+            t += r["seconds"]
+            ld = r["log_det"] if r["log_det"] is not None else -np.inf
+            e = float(np.exp((ld - best) / p)) if np.isfinite(ld) else 0.0
+            effs.append(e)
+            secs.append(r["seconds"])
+            iters.append(r["iterations"])
+            if e >= NEAR:
+                hits += 1
+                if first is None:
+                    first = t
+        to_best.append(first)
+    return {"median_eff": float(np.median(effs)), "p90_eff": float(np.quantile(effs, 0.9)),
+            "share_near_best": hits / len(effs), "mean_seconds_per_start": float(np.mean(secs)),
+            "mean_iterations": float(np.mean(iters)),
+            "seconds_to_near_best": to_best}
+
+
+def raw_stats(lds: list[float], best: float, p: int) -> dict[str, float]:
+    e = np.exp((np.array(lds) - best) / p)
+    return {"best_eff": float(e.max()), "median_eff": float(np.median(e))}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=8, help="seeds per set (default 8)")
-    ap.add_argument("--quick", action="store_true", help="12 poses only, 4 seeds")
+    ap.add_argument("--seeds", type=int, default=8, help="seeds per set and repetition (default 8)")
+    ap.add_argument("--reps", type=int, default=3, help="repetitions with fresh randomness (default 3)")
+    ap.add_argument("--quick", action="store_true", help="12 poses only, 4 seeds, 1 repetition")
     args = ap.parse_args()
-    n_seeds = 4 if args.quick else args.seeds
+    n_seeds, reps = (4, 1) if args.quick else (args.seeds, args.reps)
     poses = (12,) if args.quick else POSES
     rows: list[dict[str, Any]] = []
+    print(f"{n_seeds} seeds x {reps} repetitions; D-efficiency vs the best plan found at that (robot, m); "
+          f"near = eff >= {NEAR}")
+    print(f"{'robot':8s} {'m':>3s} | {'raw best/median':^23s} | {'polished max/min over reps ':^29s} | "
+          f"{'starts near best':^16s} | {'s/start':^11s} | {'polish s':^11s} | auto eff, s")
+    print(f"{'':8s} {'':3s} | {'pattern':^11s} {'random':^11s} | {'pattern':^14s} {'random':^14s} | "
+          f"{'pat':^7s} {'rnd':^8s} | {'pat':^5s} {'rnd':^5s} | {'pat':^5s} {'rnd':^5s} |")
     for name in ROBOTS:
         model = optdesign.load_example(name)
         runs = parallel_runs(model)
         p = model.n_params
         for m in poses:
-            rng = np.random.default_rng(1000 + m)
-            t = time.perf_counter()
-            pat = parallel_subchain_seeds(model, m, rng, n_seeds=n_seeds, runs=runs)
-            t_pat = time.perf_counter() - t
-            rnd = [model.random_poses(m, rng) for _ in range(n_seeds)]
-            raw_pat = [logdet(model, q) for q in pat]
-            raw_rnd = [logdet(model, q) for q in rnd]
-            pol_pat = polish(model, m, pat, seed=m)
-            pol_rnd = polish(model, m, rnd, seed=m)
+            data: dict[str, dict[str, list[Any]]] = {k: {"raw": [], "pol": [], "t_seed": []}
+                                                     for k in ("pattern", "pattern_unshifted", "random")}
+            for rep in range(reps):
+                rng = np.random.default_rng(1000 * rep + m)
+                t = time.perf_counter()
+                pat = parallel_subchain_seeds(model, m, rng, n_seeds=n_seeds, runs=runs)
+                data["pattern"]["t_seed"].append(time.perf_counter() - t)
+                t = time.perf_counter()
+                pat0 = parallel_subchain_seeds(model, m, rng, n_seeds=n_seeds, runs=runs, shift=False)
+                data["pattern_unshifted"]["t_seed"].append(time.perf_counter() - t)
+                t = time.perf_counter()
+                rnd = [model.random_poses(m, rng) for _ in range(n_seeds)]
+                data["random"]["t_seed"].append(time.perf_counter() - t)
+                for key, seeds in (("pattern", pat), ("pattern_unshifted", pat0), ("random", rnd)):
+                    data[key]["raw"].append([logdet(model, q) for q in seeds])
+                    data[key]["pol"].append(polish(model, m, seeds, seed=m + rep))
             t = time.perf_counter()
             auto = optdesign.design(model, poses=m, method="auto", seed=m)
             t_auto = time.perf_counter() - t
             ld_auto = logdet(model, auto.plan.q)
-            best = max(pol_pat["log_det"], pol_rnd["log_det"], ld_auto)
+            best = max([ld_auto] + [pol["log_det"] for d in data.values() for pol in d["pol"]])
             eff = lambda ld: float(np.exp((ld - best) / p))  # noqa: E731
-            hp, tp = reach(pol_pat, best)
-            hr, tr = reach(pol_rnd, best)
-            row = {
-                "robot": name, "poses": m, "n_params": p, "n_seeds": n_seeds,
+            row: dict[str, Any] = {
+                "robot": name, "poses": m, "n_params": p, "n_seeds": n_seeds, "reps": reps,
                 "runs": [{"joints": [j + 1 for j in r.joints], "link_lengths_m": list(r.link_lengths)}
                          for r in runs],
                 "best_log_det": best,
-                "pattern": {"seed_seconds": t_pat, "raw_best_log_det": max(raw_pat),
-                            "raw_median_log_det": float(np.median(raw_pat)),
-                            "raw_best_eff": eff(max(raw_pat)), "raw_median_eff": eff(float(np.median(raw_pat))),
-                            "polished_log_det": pol_pat["log_det"], "polished_eff": eff(pol_pat["log_det"]),
-                            "polish_seconds": pol_pat["seconds"], "starts_reaching_best": hp,
-                            "seconds_to_best": tp, "runs": pol_pat["runs"]},
-                "random": {"raw_best_log_det": max(raw_rnd), "raw_median_log_det": float(np.median(raw_rnd)),
-                           "raw_best_eff": eff(max(raw_rnd)), "raw_median_eff": eff(float(np.median(raw_rnd))),
-                           "polished_log_det": pol_rnd["log_det"], "polished_eff": eff(pol_rnd["log_det"]),
-                           "polish_seconds": pol_rnd["seconds"], "starts_reaching_best": hr,
-                           "seconds_to_best": tr, "runs": pol_rnd["runs"]},
                 "auto": {"log_det": ld_auto, "eff": eff(ld_auto), "seconds": t_auto, "status": auto.status},
             }
+            for key, d in data.items():
+                row[key] = {"seed_seconds": d["t_seed"],
+                            "raw": raw_stats([v for lds in d["raw"] for v in lds], best, p),
+                            "polished_eff_per_rep": [eff(pol["log_det"]) for pol in d["pol"]],
+                            "polish_seconds_per_rep": [pol["seconds"] for pol in d["pol"]],
+                            "starts": start_stats(d["pol"], best, p),
+                            "raw_log_det": d["raw"],
+                            "runs": [pol["runs"] for pol in d["pol"]]}
             rows.append(row)
-            P, R, A = row["pattern"], row["random"], row["auto"]
-            print(f"{name:8s} m={m:2d}  raw eff best/med  pattern {P['raw_best_eff']:.3f}/{P['raw_median_eff']:.3f}"
-                  f"  random {R['raw_best_eff']:.3f}/{R['raw_median_eff']:.3f} | polished eff  pattern "
-                  f"{P['polished_eff']:.4f} ({hp}/{n_seeds} reach, {P['polish_seconds']:.1f}s, first "
-                  f"{'-' if tp is None else f'{tp:.1f}s'})  random {R['polished_eff']:.4f} ({hr}/{n_seeds}, "
-                  f"{R['polish_seconds']:.1f}s, first {'-' if tr is None else f'{tr:.1f}s'}) | auto "
-                  f"{A['eff']:.4f} {A['seconds']:.1f}s", flush=True)
+            P, U, R, A = row["pattern"], row["pattern_unshifted"], row["random"], row["auto"]
+            print(f"{name:8s} {m:3d} | {P['raw']['best_eff']:.3f}/{P['raw']['median_eff']:.3f} "
+                  f"{R['raw']['best_eff']:.3f}/{R['raw']['median_eff']:.3f} | "
+                  f"{max(P['polished_eff_per_rep']):.4f}/{min(P['polished_eff_per_rep']):.4f} "
+                  f"{max(R['polished_eff_per_rep']):.4f}/{min(R['polished_eff_per_rep']):.4f} | "
+                  f"{P['starts']['share_near_best']:6.0%} {R['starts']['share_near_best']:7.0%} | "
+                  f"{P['starts']['mean_seconds_per_start']:5.2f} {R['starts']['mean_seconds_per_start']:5.2f} | "
+                  f"{np.mean(P['polish_seconds_per_rep']):5.1f} {np.mean(R['polish_seconds_per_rep']):5.1f} | "
+                  f"{A['eff']:.4f} {A['seconds']:.1f} | unshifted: raw {U['raw']['best_eff']:.3f}/"
+                  f"{U['raw']['median_eff']:.3f}, polished {max(U['polished_eff_per_rep']):.4f}/"
+                  f"{min(U['polished_eff_per_rep']):.4f}, near {U['starts']['share_near_best']:.0%}", flush=True)
     out = Path(__file__).resolve().parent / "results" / "parallel_seeds.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps({"benchmark": "parallel_seeds", "python": platform.python_version(),
-                               "machine": platform.machine(), "reach_tol_log_det": REACH_TOL,
+                               "machine": platform.machine(), "near_eff": NEAR,
                                "rows": rows}, indent=1, default=float))
     print(f"wrote {out}")
 

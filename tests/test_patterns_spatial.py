@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 from optdesign import load_example
-from optdesign.robots import example_path
 from optdesign.patterns.spatial import parallel_runs, parallel_subchain_seeds, planar_subchain
+from optdesign.robots import example_path
 
 H = 1e-6
 
@@ -143,17 +143,20 @@ def test_ur5_pattern_seed_makes_the_planar_block_diagonal() -> None:
     model = load_example("ur5")
     (run,) = parallel_runs(model)
     m = 12
-    (q,) = parallel_subchain_seeds(model, m, np.random.default_rng(1), n_seeds=1, others="fixed")
-    axes = fd_axes(model, q[0])
-    assert all(axes[j] @ axes[run.joints[0]] > 0 for j in run.joints)  # signs +1: the columns above apply
-    M, d = planar_block(model, q, run.joints)
-    corr = M / np.sqrt(np.outer(d, d))
-    assert np.max(np.abs(corr - np.eye(len(d)))) < 1e-6
-    # diagonal m * (1, 1, 1, l1^2, l2^2, l3^2): unit link directions, lever arms |a2|, |a3|, marker distance
-    l3 = np.linalg.norm(fd_dq(model, q[0])[run.joints[-1]])
-    np.testing.assert_allclose(d, m * np.array([1, 1, 1, 0.425 ** 2, 0.39225 ** 2, l3 ** 2]), rtol=1e-6)
-    # D-optimal for the block: log det reaches Hadamard's bound
-    assert np.linalg.slogdet(M)[1] == pytest.approx(np.sum(np.log(d)), abs=1e-6)
+    seeds = parallel_subchain_seeds(model, m, np.random.default_rng(1), n_seeds=3, others="fixed")
+    # later seeds shift the pattern columns by constants (eq. 4 is invariant): they differ in the run
+    assert not np.allclose(seeds[0][:, run.joints[1]], seeds[1][:, run.joints[1]])
+    for q in seeds:
+        axes = fd_axes(model, q[0])
+        assert all(axes[j] @ axes[run.joints[0]] > 0 for j in run.joints)  # signs +1: the columns apply
+        M, d = planar_block(model, q, run.joints)
+        corr = M / np.sqrt(np.outer(d, d))
+        assert np.max(np.abs(corr - np.eye(len(d)))) < 1e-6
+        # diagonal m * (1, 1, 1, l1^2, l2^2, l3^2): unit link directions, lever arms |a2|, |a3|, marker
+        l3 = np.linalg.norm(fd_dq(model, q[0])[run.joints[-1]])
+        np.testing.assert_allclose(d, m * np.array([1, 1, 1, 0.425 ** 2, 0.39225 ** 2, l3 ** 2]), rtol=1e-6)
+        # D-optimal for the block: log det reaches Hadamard's bound
+        assert np.linalg.slogdet(M)[1] == pytest.approx(np.sum(np.log(d)), abs=1e-6)
     # the same block is far from diagonal for random poses (the check can fail)
     Mr, dr = planar_block(model, model.random_poses(m, np.random.default_rng(2)), run.joints)
     assert np.linalg.slogdet(Mr)[1] < np.sum(np.log(dr)) - 0.1

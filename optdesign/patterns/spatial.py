@@ -38,7 +38,7 @@ from ..errors import InvalidInputError
 from ..models.planar import PlanarModel
 from ..models.spatial import SerialModel, forward_batched
 
-__all__ = ["ParallelRun", "parallel_runs", "planar_subchain", "parallel_subchain_seeds"]
+__all__ = ["ParallelRun", "parallel_runs", "parallel_subchain_seeds", "planar_subchain"]
 
 #: Two unit axes are parallel when ``|a x b| <=`` this (a sine: 1e-6 rad).
 PARALLEL_TOL = 1e-6
@@ -111,7 +111,10 @@ def _geometry(model: SerialModel, joints: tuple[int, ...], q: NDArray[np.float64
         dirs.append(np.einsum("mij,j->mi", T[:, :, :3], model.ops[jop[j]].axis))
         pts.append(T[:, :, 3])
     # to the local frame of the run's first joint: independent of the joints upstream
-    to_local = lambda v: np.einsum("mji,mj->mi", R, v)  # noqa: E731
+
+    def to_local(v: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.einsum("mji,mj->mi", R, v)
+
     d = np.stack([to_local(v) for v in dirs], axis=1)
     P = np.stack([to_local(v - p) for v in pts], axis=1)
     x = to_local(_marker_world(model, q) - p)
@@ -245,6 +248,18 @@ def _latin_hypercube(m: int, lower: NDArray[np.float64], upper: NDArray[np.float
     return lower + u * (upper - lower)
 
 
+def _fits(q: NDArray[np.float64], lo: float, hi: float) -> bool:
+    """Whether every value, up to multiples of 2 pi, lies in [lo, hi]."""
+    return bool(np.all(_wrap_ok(q, lo, hi)))
+
+
+def _wrap_ok(q: NDArray[np.float64], lo: float, hi: float) -> NDArray[np.bool_]:
+    ok = np.zeros(q.shape, dtype=bool)
+    for shift in (0.0, 2 * np.pi, -2 * np.pi, 4 * np.pi, -4 * np.pi):
+        ok |= (q + shift >= lo) & (q + shift <= hi)
+    return ok
+
+
 def _into_limits(q: NDArray[np.float64], lo: float, hi: float) -> NDArray[np.float64]:
     """Shift by multiples of 2 pi into [lo, hi] where possible, clip the rest."""
     q = np.array(q, dtype=float)
@@ -258,7 +273,7 @@ def _into_limits(q: NDArray[np.float64], lo: float, hi: float) -> NDArray[np.flo
 
 
 def parallel_subchain_seeds(model: Any, m: int, rng: np.random.Generator | int | None = None,
-                            n_seeds: int = 4, others: str = "spread",
+                            n_seeds: int = 4, others: str = "spread", shift: bool = True,
                             runs: list[ParallelRun] | None = None) -> list[NDArray[np.float64]]:
     """Seed plans whose parallel-axis sub-chains follow the seed paper's patterns.
 
@@ -282,6 +297,11 @@ def parallel_subchain_seeds(model: Any, m: int, rng: np.random.Generator | int |
         pose by pose, the change of the marker's phase caused by the joints
         downstream, so the planar link angles follow the pattern; only the
         last link's length varies with them.
+    shift : bool
+        Seeds after the first shift each pattern column of a run (but its
+        first) by a random constant that keeps it inside the limits: eq. (4)
+        still holds (the seed paper's free angles beta, gamma, ...), and the
+        seeds differ in more than the other joints.
     runs : list of ParallelRun, optional
         Precomputed :func:`parallel_runs` (reused across calls).
 
@@ -303,7 +323,7 @@ def parallel_subchain_seeds(model: Any, m: int, rng: np.random.Generator | int |
     lower, upper = np.asarray(full.lower, float), np.asarray(full.upper, float)
     planar = [(run, _planar_plan(planar_subchain(full, run), m)) for run in runs]
     seeds = []
-    for _ in range(n_seeds):
+    for index in range(n_seeds):
         q = _latin_hypercube(m, lower, upper, gen)
         if others == "fixed":
             free = [run.joints[0] for run in runs]
@@ -312,19 +332,26 @@ def parallel_subchain_seeds(model: Any, m: int, rng: np.random.Generator | int |
             rows = gen.permutation(m)  # the order of poses is free; decorrelates from the hypercube
             Qr = Q[rows]
             js = list(run.joints)
-            # the first joint is the pattern's free angle (alpha_k): eq. (4) involves only the relative
-            # angles of the links, so it keeps its spread values and identifies what it moves
-            for i, j in enumerate(js[:-1]):
+            # The first joint is the pattern's free angle (alpha_k): eq. (4) involves only the relative
+            # angles of the links, so it keeps its spread values and identifies what it moves.
+            # Every later column may be shifted by a constant (a phase factor on a zero sum of unit
+            # vectors): seeds after the first draw shifts that keep the column inside the limits.
+            for i, j in enumerate(js):
                 if i == 0:
                     continue
-                q[:, j] = _into_limits(run.signs[i] * (Qr[:, i] - run.phases[i]), lower[j], upper[j])
-            # the last joint's phase depends on the joints downstream: measure it at each pose
-            last = js[-1]
-            q0 = q.copy()
-            q0[:, last] = 0.0
-            d, P, x = _geometry(full, run.joints, q0)
-            _, Qnow = _planar_links(d, P, x)
-            c_last = Qnow[:, -1]
-            q[:, last] = _into_limits(run.signs[-1] * (Qr[:, -1] - c_last), lower[last], upper[last])
+                if i == len(js) - 1:  # the last joint's phase depends on the joints downstream
+                    q0 = q.copy()
+                    q0[:, j] = 0.0
+                    c = _planar_links(*_geometry(full, run.joints, q0))[1][:, -1]
+                else:
+                    c = np.full(m, run.phases[i])
+                col = run.signs[i] * (Qr[:, i] - c)
+                if shift and index > 0:
+                    for _ in range(8):
+                        cand = col + run.signs[i] * gen.uniform(-np.pi, np.pi)
+                        if _fits(cand, lower[j], upper[j]):
+                            col = cand
+                            break
+                q[:, j] = _into_limits(col, lower[j], upper[j])
         seeds.append(np.clip(q, lower, upper))
     return seeds
