@@ -12,6 +12,13 @@ which makes the information sub-block of the chain's in-plane parameters
 design: the run's joints follow the pattern, the other joints are spread
 inside their limits.
 
+Measured (``benchmarks/bench_parallel_seeds.py``, ur5 and puma560 at 12-30 poses,
+criterion D): the unpolished seeds are a few per cent more D-efficient than
+uniform random plans at the median, but after IPOPT polish pattern-seeded and
+random starts end equally well (within 0.5 %, either way), in the same time:
+the whole 25-parameter problem couples the sub-block to the rest, so the
+block's optimum is no shortcut to the full one.
+
 Everything is detected numerically from the nominal kinematics (the frames of
 the chain's ops), nothing is specific to a robot.
 
