@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -436,10 +435,3 @@ def format_simulation(res: SimulationResult, title: str | None = None) -> str:
     lines.append(f"  time: {res.elapsed_s:.2f} s on {res.n_jobs} process(es)")
     return "\n".join(lines)
 
-
-def stderr_progress(done: int, total: int) -> None:
-    """Progress line on stderr (used by the CLI when stderr is a terminal)."""
-    sys.stderr.write(f"\r  simulated {done}/{total} calibrations")
-    if done >= total:
-        sys.stderr.write("\n")
-    sys.stderr.flush()

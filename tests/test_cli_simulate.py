@@ -64,3 +64,38 @@ def test_bench_unknown_section_exits_2(capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "nope" in err
+
+
+class _FakeTTY:
+    """A terminal stderr: records what is written."""
+
+    def __init__(self) -> None:
+        self.text = ""
+
+    def isatty(self) -> bool:
+        return True
+
+    def write(self, s: str) -> int:
+        self.text += s
+        return len(s)
+
+    def flush(self) -> None:
+        pass
+
+
+def test_progress_is_the_shared_bar(monkeypatch):
+    # On a terminal the bar counts runs and erases itself (no stray newline), and
+    # OPTDESIGN_NO_PROGRESS silences it, as for every other long command.
+    args = ["simulate", "--example", "paper-2dof", "--plan", "paper-2dof-set2", "--runs", "60",
+            "--jobs", "1", "--workspace", "10", "--json"]
+    monkeypatch.delenv("OPTDESIGN_NO_PROGRESS", raising=False)
+    tty = _FakeTTY()
+    monkeypatch.setattr("sys.stderr", tty)
+    assert main(args) == 0
+    assert "60/60" in tty.text and "\n" not in tty.text
+    assert tty.text.rsplit("\r", 2)[-2].strip() == ""
+    monkeypatch.setenv("OPTDESIGN_NO_PROGRESS", "1")
+    quiet = _FakeTTY()
+    monkeypatch.setattr("sys.stderr", quiet)
+    assert main(args) == 0
+    assert quiet.text == ""

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 
 from ._common import add_json_argument, add_robot_arguments, print_json, robot_from_args
 
@@ -32,15 +31,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .._progress import Progress
     from ..plan import load_plan
-    from ..simulate import format_simulation, simulate, stderr_progress
+    from ..simulate import format_simulation, simulate
 
     model = robot_from_args(args)
     plan = load_plan(args.plan)
     dev = {"length": args.dev_length_mm * 1e-3, "angle": math.radians(args.dev_angle_deg)}
-    progress = stderr_progress if sys.stderr.isatty() else None
-    res = simulate(model, plan, runs=args.runs, seed=args.seed, n_jobs=args.jobs, deviation_std=dev,
-                   workspace=args.workspace, progress=progress)
+    # The shared bar: drawn on a terminal only, silenced by OPTDESIGN_NO_PROGRESS, erased when done.
+    with Progress(args.runs, "simulated calibrations") as bar:
+        res = simulate(model, plan, runs=args.runs, seed=args.seed, n_jobs=args.jobs,
+                       deviation_std=dev, workspace=args.workspace,
+                       progress=lambda done, _total: bar.update(done - bar.n))
     if args.json:
         print_json(res.to_dict())
     else:
