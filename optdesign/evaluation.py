@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import criteria as C
+from ._validation import readonly
 from .errors import NotIdentifiableError
 from .models import KinematicModel
 from .plan import Plan
@@ -29,6 +30,9 @@ class Evaluation:
         ``"length"`` (m) or ``"angle"`` (rad) per parameter.
     std : ndarray (p,)
         Predicted std of each identified parameter (m or rad).
+    covariance : ndarray (p, p)
+        ``M^-1``, the covariance of the identified parameters (SI units); ``std`` is the
+        square root of its diagonal.
     q : ndarray (m, n)
         The poses, radians.
     joint_names : tuple of str
@@ -51,6 +55,7 @@ class Evaluation:
     params: tuple[str, ...]
     param_kinds: tuple[str, ...]
     std: NDArray[np.float64]
+    covariance: NDArray[np.float64]
     q: NDArray[np.float64]
     joint_names: tuple[str, ...]
     log_det: float
@@ -149,7 +154,8 @@ def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
         robot=model.name,
         params=model.param_names,
         param_kinds=model.param_kinds,
-        std=np.sqrt(np.diag(cov)),
+        std=readonly(np.sqrt(np.diag(cov))),
+        covariance=readonly(cov),
         q=q,
         joint_names=model.joint_names,
         log_det=ld,

@@ -33,7 +33,6 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from . import criteria as C
 from .errors import InvalidInputError
 from .evaluation import evaluate, position_error_rms
 from .models import KinematicModel, PlanarModel
@@ -89,8 +88,7 @@ def plan_covariance(model: KinematicModel, plan: Plan | NDArray[np.float64]) -> 
     PlanError, NotIdentifiableError
         As :func:`optdesign.evaluate`.
     """
-    ev = evaluate(model, plan)  # the same checks and messages as everywhere else
-    return C.covariance(C.information_matrix(model.weighted_jacobian(ev.q)), model.param_names)
+    return evaluate(model, plan).covariance  # the same checks and messages as everywhere else
 
 
 @dataclass(frozen=True)

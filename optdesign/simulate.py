@@ -348,10 +348,7 @@ def simulate(model: KinematicModel, plan: Plan | NDArray[np.float64], runs: int 
     else:
         wq = model.check_plan(workspace, "simulate (workspace)", tol=np.inf)
 
-    from .criteria import covariance, information_matrix
-
-    cov = covariance(information_matrix(model.weighted_jacobian(q)), model.param_names)
-    rho_pred = position_error_rms(model, cov, wq)
+    rho_pred = position_error_rms(model, ev.covariance, wq)
 
     sizes = [CHUNK_RUNS] * (runs // CHUNK_RUNS) + ([runs % CHUNK_RUNS] if runs % CHUNK_RUNS else [])
     seqs = chunk_root.spawn(len(sizes))

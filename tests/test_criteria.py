@@ -179,3 +179,19 @@ def test_exactly_rank_deficient_matrix_is_singular_in_any_units(rng, unit):
     M = M.T @ M
     assert C.log_det(M) == -np.inf
     assert C.a_value(M, np.ones(4)) == np.inf
+
+
+def test_evaluation_carries_the_covariance_of_its_std() -> None:
+    # The paper's plan (10)-(11) makes M diagonal (eq. 4): its covariance is diagonal with the
+    # squares of Table 1's proposed column, and std is the root of that diagonal.
+    import optdesign
+
+    model = optdesign.load_example("paper-6dof")
+    ev = optdesign.evaluate(model, optdesign.load_plan("paper-6dof-eq10"))
+    cov = ev.covariance
+    assert cov.shape == (12, 12) and not cov.flags.writeable and not ev.std.flags.writeable
+    assert np.allclose(cov - np.diag(np.diag(cov)), 0.0, atol=1e-20)
+    assert np.allclose(np.sqrt(np.diag(cov))[:6], 1e-4 / np.sqrt(12), rtol=1e-12)
+    table1_mdeg = [1.18, 1.50, 1.65, 2.07, 2.76, 4.13]
+    assert np.allclose(np.degrees(np.sqrt(np.diag(cov))[6:]) * 1e3, table1_mdeg, atol=0.006)
+    assert np.array_equal(ev.std, np.sqrt(np.diag(cov)))

@@ -107,8 +107,7 @@ def run(ctx: Context) -> dict[str, Any]:
     cols: dict[str, Any] = {"proposed": _column(model, ev.std)}
     from ..evaluation import position_error_rms
 
-    cols["proposed"]["rms_max_mm"] = float(position_error_rms(model, C.covariance(
-        C.information_matrix(model.weighted_jacobian(plan.q))), ws).max()) * 1e3
+    cols["proposed"]["rms_max_mm"] = float(position_error_rms(model, ev.covariance, ws).max()) * 1e3
     info: dict[str, Any] = {}
     for kind, seed in (("regular", ctx.seed + 1), ("random", ctx.seed + 2)):
         ctx.log(f"  table1: {draws} {kind} draws (seed {seed})")
