@@ -59,3 +59,18 @@ def test_bad_poses_exit_2_with_one_line(capsys, poses, fragment):
     code, out, err = run(capsys, "solve", "--example", "paper-6dof", "--poses", poses)
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and fragment in err
+
+
+@pytest.mark.parametrize("command", ["solve", "pattern"])
+def test_degrees_flag_reaches_the_file(tmp_path, capsys, command):
+    # --degrees writes _deg columns holding the same poses as the JSON (radians), for both
+    # commands that write plans.
+    out = tmp_path / "p.csv"
+    code, text, _ = run(capsys, command, "--example", "paper-2dof", "--out", str(out), "--degrees", "--json")
+    assert code == 0
+    header = out.read_text().splitlines()
+    assert [line for line in header if not line.startswith("#")][0] == "q1_deg,q2_deg"
+    d = json.loads(text)
+    q_json = np.array(d["q"] if command == "solve" else d["plan"]["q"])
+    assert np.allclose(load_plan(out).q, q_json, atol=1e-12)
+    assert np.allclose(np.abs(np.degrees(q_json[:, 1])), 90.0)  # the 2-link pattern: elbows at +-90

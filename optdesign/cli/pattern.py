@@ -20,21 +20,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "(8 poses for up to 8 links, 16 for up to 16, every joint needing only 180 deg)")
     p.add_argument("--explain", action="store_true",
                    help="print the symbolic plan (as the paper's eq. 10) and the free angles (eq. 11)")
-    p.add_argument("--out", metavar="PLAN", help="write the plan (or the Rule-2 plan) to this file (.csv, .json)")
-    p.add_argument("--degrees", action="store_true", help="write CSV in degrees (_deg columns)")
+    p.add_argument("--out", metavar="PLAN", help="write the plan (or the Rule-2 plan) to this file (.csv, .json, or .yaml for FIGAROH)")
+    p.add_argument("--degrees", action="store_true", help="write CSV in degrees (_deg columns), JSON as q_deg")
     add_json_argument(p)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..patterns import pattern_plan
     from ..patterns.explain import chain_text, free_angles_text, permutation_text
-    from .solve import parse_count, write_plan
+    from ..export import write_plan
+    from .solve import parse_count
 
     model = robot_from_args(args)
     res = pattern_plan(model, parse_count(args.poses), family=args.family)
     plan = res.plan if res.plan is not None else res.rule2_plan
     if args.out and plan is not None:
-        write_plan(plan, args.out, args.degrees)
+        write_plan(plan, args.out, degrees=args.degrees)
     if args.json:
         d = res.to_dict()
         if args.explain:

@@ -66,13 +66,6 @@ def sweep_path(path: str, m: int) -> str:
     return str(p.with_name(f"{p.stem}-m{m}{p.suffix}"))
 
 
-def write_plan(plan, path: str, degrees: bool = False) -> str:  # noqa: ANN001
-    """Write ``plan`` to ``path`` (format by suffix: .csv, .json, .yaml); return the format."""
-    from ..export import write_plan as _write
-
-    return _write(plan, path, degrees=degrees)
-
-
 def run(args: argparse.Namespace) -> int:
     counts = parse_poses(args.poses)
     if args.out:
@@ -93,11 +86,12 @@ def _solve(args: argparse.Namespace, model, poses: int | None):  # noqa: ANN001,
 
 def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa: ANN001
     from ..evaluation import format_evaluation
+    from ..export import write_plan
     from ..result import STATUSES
 
     res = _solve(args, model, poses)
     if args.out and res.plan is not None:
-        write_plan(res.plan, args.out, args.degrees)
+        write_plan(res.plan, args.out, degrees=args.degrees)
     if args.json:
         d = res.to_dict()
         if args.out and res.plan is not None:
@@ -127,6 +121,7 @@ def _run_sweep(args: argparse.Namespace, model, counts: list[int]) -> int:  # no
 
     from .._progress import Progress
     from ..evaluation import format_std
+    from ..export import write_plan
 
     rows, results = [], []
     with Progress(len(counts), "solve") as bar:
@@ -135,7 +130,7 @@ def _run_sweep(args: argparse.Namespace, model, counts: list[int]) -> int:  # no
             out = None
             if args.out and res.plan is not None:
                 out = sweep_path(args.out, m)
-                write_plan(res.plan, out, args.degrees)
+                write_plan(res.plan, out, degrees=args.degrees)
             d = res.to_dict()
             d["out"] = out
             results.append(d)
@@ -150,16 +145,20 @@ def _run_sweep(args: argparse.Namespace, model, counts: list[int]) -> int:  # no
           f"{len(counts)} pose counts")
     print(f"  {'poses':>5}  {'status':<11} {'D-eff':>8} {'A-eff':>8}  {'bound':<10} "
           f"{'worst length std':>16} {'worst angle std':>16} {'time s':>7}")
+
+    def worst(ev, kind: str) -> str:  # noqa: ANN001
+        if ev is None or not np.any(kinds == kind):
+            return "-"
+        return " ".join(format_std(float(ev.std[kinds == kind].max()), kind))
+
+    def eff(v: float | None) -> str:
+        return "-" if v is None else f"{v:.4f}"
+
     for m, res in rows:
         ev = res.evaluation
-        def worst(kind: str) -> str:
-            if ev is None or not np.any(kinds == kind):
-                return "-"
-            return " ".join(format_std(float(ev.std[kinds == kind].max()), kind))
-        eff = lambda v: "-" if v is None else f"{v:.4f}"  # noqa: E731
         print(f"  {m:>5}  {res.status:<11} {eff(ev and ev.d_efficiency):>8} {eff(ev and ev.a_efficiency):>8}  "
               f"{(ev.bounds.source if ev is not None and ev.bounds is not None else '-'):<10} "
-              f"{worst('length'):>16} {worst('angle'):>16} {res.solve_time_s:>7.2f}")
+              f"{worst(ev, 'length'):>16} {worst(ev, 'angle'):>16} {res.solve_time_s:>7.2f}")
     if args.out:
         print(f"plans written to {sweep_path(args.out, counts[0])} ... {sweep_path(args.out, counts[-1])}")
     return 0
