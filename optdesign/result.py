@@ -29,8 +29,8 @@ SOLVER_ERROR = "solver_error"
 
 STATUSES = {
     OPTIMAL: "proven optimal: reaches the certified bound",
-    CONVERGED: "converged; optimality not proven (see the efficiency against the bound)",
-    RULE2: "joint limits make the paper's patterns infeasible (Rule 2); plan is the Rule-2 seed",
+    CONVERGED: "a local optimum or the best found; optimality not proven, read the efficiency",
+    RULE2: "joint limits make the paper's patterns infeasible, its Rule 2; the plan is the Rule-2 seed",
     INFEASIBLE: "no plan satisfies the request",
     USER_LIMIT: "stopped by an iteration or time limit; best plan so far",
     SOLVER_ERROR: "the solver failed",

@@ -74,3 +74,12 @@ def test_degrees_flag_reaches_the_file(tmp_path, capsys, command):
     q_json = np.array(d["q"] if command == "solve" else d["plan"]["q"])
     assert np.allclose(load_plan(out).q, q_json, atol=1e-12)
     assert np.allclose(np.abs(np.degrees(q_json[:, 1])), 90.0)  # the 2-link pattern: elbows at +-90
+
+
+def test_status_line_does_not_stutter():
+    # solve prints "status: NAME (EXPLANATION)": the explanation neither repeats the name
+    # nor opens parentheses of its own inside that pair.
+    from optdesign.result import STATUSES
+
+    for name, text in STATUSES.items():
+        assert not text.lower().startswith(name.replace("_", " ")) and "(" not in text, name
