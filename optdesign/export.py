@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InvalidInputError, PlanError
-from .plan import Plan
+from .plan import Plan, read_plan_text
 
 __all__ = ["FORMATS", "format_for", "check_output_path", "check_plan_output", "write_plan", "plan_text", "read_plan",
            "plan_to_yaml", "plan_from_yaml", "YAML_NAMES_KEY", "YAML_CONFIGS_KEY"]
@@ -256,7 +256,7 @@ def plan_from_yaml(path: str | Path, text: str | None = None) -> Plan:
     """
     where = str(path)
     if text is None:
-        text = _read_text(path)
+        text = read_plan_text(path)
     try:
         import yaml
     except ImportError:
@@ -309,15 +309,6 @@ def _write_text(path: str | Path, text: str) -> None:
         Path(path).write_text(text)
     except OSError as e:
         raise InvalidInputError(f"cannot write {path}: {e.strerror or e}.") from None
-
-
-def _read_text(path: str | Path) -> str:
-    try:
-        return Path(path).read_text()
-    except OSError as e:
-        raise PlanError(f"Cannot read plan file {path}: {e.strerror or e}.") from None
-    except UnicodeDecodeError:
-        raise PlanError(f"Plan file {path} is not a text file.") from None
 
 
 def plan_text(plan: Plan, fmt: str, degrees: bool = False) -> str:
@@ -397,24 +388,13 @@ def read_plan(path: str | Path, fmt: str | None = None) -> Plan:
     PlanError
         Missing, unreadable or malformed file.
     """
-    p = Path(path)
-    if fmt is None and not p.exists():
+    if fmt is None:
         from .plan import load_plan
 
-        return load_plan(path)  # shipped plans by name, and its message for missing files
-    try:
-        f = format_for(p, fmt)
-    except InvalidInputError:
-        f = "csv"
+        return load_plan(path)  # by suffix, shipped plans by name, one message for missing files
+    f = format_for(path, fmt)
     if f == "yaml":
-        return plan_from_yaml(p)
-    text = _read_text(p)
+        return plan_from_yaml(path)
     if f == "json":
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise PlanError(f"Plan file {p} is not valid JSON: {e.msg} (line {e.lineno}).") from None
-        if not isinstance(d, dict):
-            raise PlanError(f"Plan file {p} must hold a JSON object.")
-        return Plan.from_dict(d, str(p))
-    return Plan.from_csv(p, text=text)
+        return Plan.from_json(path)
+    return Plan.from_csv(path)

@@ -118,12 +118,7 @@ class Plan:
         """Read a plan written by :meth:`to_csv` (or any CSV with a joint-name header)."""
         where = str(path)
         if text is None:
-            try:
-                text = Path(path).read_text()
-            except OSError as e:
-                raise PlanError(f"Cannot read plan file {where}: {e.strerror or e}.") from None
-            except UnicodeDecodeError:
-                raise PlanError(f"Plan file {where} is not a text file.") from None
+            text = read_plan_text(path)
         text = text.removeprefix("\ufeff")  # the byte-order mark spreadsheet programs put first
         meta: dict[str, str] = {}
         lines = []
@@ -220,17 +215,24 @@ class Plan:
     def from_json(cls, path: str | Path) -> "Plan":
         """Read a plan written by :meth:`to_json` (also accepts ``optdesign solve --json`` output)."""
         where = str(path)
+        text = read_plan_text(path)
         try:
-            d = json.loads(Path(path).read_text())
-        except OSError as e:
-            raise PlanError(f"Cannot read plan file {where}: {e.strerror or e}.") from None
-        except UnicodeDecodeError:
-            raise PlanError(f"Plan file {where} is not a text file.") from None
+            d = json.loads(text)
         except json.JSONDecodeError as e:
             raise PlanError(f"Plan file {where} is not valid JSON: {e.msg} (line {e.lineno}).") from None
         if not isinstance(d, dict):
             raise PlanError(f"Plan file {where} must hold a JSON object.")
         return cls.from_dict(d, where)
+
+
+def read_plan_text(path: str | Path) -> str:
+    """The text of a plan file; :class:`PlanError` (one line) when it cannot be read as text."""
+    try:
+        return Path(path).read_text()
+    except OSError as e:
+        raise PlanError(f"Cannot read plan file {path}: {e.strerror or e}.") from None
+    except UnicodeDecodeError:
+        raise PlanError(f"Plan file {path} is not a text file.") from None
 
 
 def _is_number(text: str) -> bool:

@@ -200,3 +200,19 @@ def test_without_pyyaml_writing_works_and_reading_says_what_to_install(tmp_path:
         load_plan(p)
     monkeypatch.undo()
     assert load_plan(p).q.tobytes() == plan.q.tobytes()
+
+
+def test_read_plan_with_a_format_reads_every_format_and_fails_in_one_line(tmp_path: Path) -> None:
+    # read_plan(fmt=...) goes through the same readers (and messages) as load_plan.
+    plan = load_plan("paper-6dof-eq10")
+    for fmt in ("csv", "json", "yaml"):
+        p = tmp_path / f"p-{fmt}.txt"
+        write_plan(plan, p, fmt=fmt)
+        assert np.array_equal(read_plan(p, fmt=fmt).q, plan.q)
+    (tmp_path / "bin.txt").write_bytes(bytes(range(256)))
+    for fmt in ("csv", "json"):
+        with pytest.raises(PlanError, match="not a text file") as e:
+            read_plan(tmp_path / "bin.txt", fmt=fmt)
+        assert "\n" not in str(e.value)
+        with pytest.raises(PlanError, match="Cannot read plan file"):
+            read_plan(tmp_path / "missing.txt", fmt=fmt)
