@@ -260,3 +260,22 @@ def _two_pose_plan(tmp_path: Path) -> Path:
     p = tmp_path / "two.csv"
     p.write_text("q1,q2\n0.0,1.5707963267948966\n0.0,-1.5707963267948966\n")
     return p
+
+
+@pytest.mark.parametrize("argv", [["evaluate", "--help"], ["simulate", "--help"], ["plot", "map", "--help"]])
+def test_plan_help_names_every_format_they_read(argv: list[str], tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    # --plan reads CSV, JSON and FIGAROH YAML (radians or degrees); the help says so.
+    code, out, _ = run(argv, capsys)
+    assert code == 0
+    flat = " ".join(out.split())
+    assert all(word in flat for word in (".csv", ".json", ".yaml", "_deg", "q_deg"))
+    # and evaluate really reads a YAML plan and a degree JSON plan
+    plan = load_plan("paper-6dof-eq10")
+    plan.to_yaml(tmp_path / "p.yaml")
+    from optdesign.export import write_plan
+
+    write_plan(plan, tmp_path / "p.json", degrees=True)
+    for f in ("p.yaml", "p.json"):
+        code, out, _ = run(["evaluate", "--example", "paper-6dof", "--plan", str(tmp_path / f), "--json"], capsys)
+        assert code == 0 and json.loads(out)["d_efficiency"] == pytest.approx(1.0, abs=1e-12)

@@ -19,6 +19,16 @@ def add_robot_arguments(p: argparse.ArgumentParser) -> None:
                    "(see 'optdesign examples')")
 
 
+#: What ``--plan`` accepts, for every command that reads plans.
+PLAN_HELP = ("plan file (.csv, .json or FIGAROH .yaml; radians, or degrees in _deg columns / q_deg) "
+             "or a shipped plan name")
+
+
+def add_plan_argument(p: argparse.ArgumentParser) -> None:
+    """``--plan PLAN``: the plan to evaluate or simulate."""
+    p.add_argument("--plan", required=True, metavar="PLAN", help=PLAN_HELP)
+
+
 def add_json_argument(p: argparse.ArgumentParser) -> None:
     """``--json``: the command's result as one JSON object on stdout."""
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import add_json_argument, add_robot_arguments, print_json, robot_from_args
+from ._common import (add_json_argument, add_plan_argument, add_robot_arguments, print_json,
+                      robot_from_args)
 
 HELP = "evaluate a plan: std of every parameter (mm, mdeg), efficiencies, eq. (4) residual"
 EXAMPLE = "optdesign evaluate --example paper-6dof --plan paper-6dof-eq10 --json"
@@ -12,8 +13,7 @@ EXAMPLE = "optdesign evaluate --example paper-6dof --plan paper-6dof-eq10 --json
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_robot_arguments(p)
-    p.add_argument("--plan", required=True, metavar="PLAN",
-                   help="plan file (.csv or .json, radians) or a shipped plan name")
+    add_plan_argument(p)
     add_json_argument(p)
 
 

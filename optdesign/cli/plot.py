@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._common import add_json_argument, add_robot_arguments, print_json, robot_from_args
+from ._common import PLAN_HELP, add_json_argument, add_robot_arguments, print_json, robot_from_args
 
 HELP = "draw a plan: accuracy map over the workspace (map), arm poses (poses), std bars (std)"
 EXAMPLE = """optdesign plot map --example paper-6dof --plan paper-6dof-eq10 --out map.png
@@ -18,7 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="map (rho over the workspace, the paper's Fig. 1), poses, or std")
     add_robot_arguments(p)
     p.add_argument("--plan", action="append", required=True, metavar="PLAN",
-                   help="plan file or shipped plan name; repeat to compare plans")
+                   help=PLAN_HELP + "; repeat to compare plans")
     p.add_argument("--label", action="append", metavar="TEXT", help="title of each plan (repeat, in order)")
     p.add_argument("--out", required=True, metavar="FIG", help="picture file: .png, .svg or .pdf")
     p.add_argument("--space", choices=["cartesian", "joint"], default="cartesian",

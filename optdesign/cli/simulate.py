@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 
-from ._common import add_json_argument, add_robot_arguments, print_json, robot_from_args
+from ._common import (add_json_argument, add_plan_argument, add_robot_arguments, print_json,
+                      robot_from_args)
 
 HELP = ("simulate calibrations with a plan: empirical vs predicted std of every parameter "
         "(mm, mdeg) and the position error after calibration")
@@ -15,8 +16,7 @@ optdesign simulate ROBOT.toml --plan plan.csv --runs 200 --jobs 1 --json"""
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_robot_arguments(p)
-    p.add_argument("--plan", required=True, metavar="PLAN",
-                   help="plan file (.csv or .json, radians) or a shipped plan name")
+    add_plan_argument(p)
     p.add_argument("--runs", type=int, default=1000, metavar="N", help="simulated calibrations (default 1000)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     p.add_argument("--jobs", type=int, default=None, metavar="J",
