@@ -18,8 +18,8 @@ usable and testable without matplotlib.
   falls in it. For a planar chain rho does not depend on q1 (a rotation of the
   whole arm rotates the Jacobian's rows and leaves ``trace(J C J^T)``
   unchanged), which the sampler exploits.
-- ``poses``: the arm silhouettes of a plan (planar chains), or the measured
-  points in 3-D for other models.
+- ``poses``: the arm silhouettes of a plan (planar chains in 2-D, serial arms in
+  3-D), or the measured points for models that do not give their joint positions.
 - ``std``: the predicted std of every parameter, several plans side by side.
 """
 
@@ -496,7 +496,7 @@ def plot_poses(model: KinematicModel, plans: Plan | Sequence[Plan], out: str | P
             pts = model.measure(plan.q)
             ax.scatter(*pts[:, :dims].T, c=colours, s=18)
             title = (f"{_short(lab)}\n{plan.n_poses} measured points "
-                     f"(silhouettes: planar robots only)")
+                     f"(the model gives no joint positions)")
         names = list(model.meas_names[:dims]) if view == "measured_points" else ["x", "y", "z"][:dims]
         ax.set_xlabel(f"{names[0]} [m]")
         ax.set_ylabel(f"{names[1]} [m]")
