@@ -62,9 +62,9 @@ def design(robot: KinematicModel | str | Path, poses: int | None = None, method:
     """
     model = as_model(robot)
     if poses is not None:
-        poses = check_int(poses, "poses", "design", minimum=1)
-        need = -(-model.n_params // model.n_meas)
-        if poses < need:  # fewer measurements than parameters: no plan can identify them
+        poses = check_int(poses, "poses", "design")
+        need = max(1, -(-model.n_params // model.n_meas))
+        if poses < need:  # fewer measurements than parameters (or no poses): nothing is identified
             raise NotIdentifiableError(
                 f"Too few poses to identify the parameters of {model.name!r}: the 'poses' parameter "
                 f"of design must be an int >= {need} ({model.n_params} parameters, {model.n_meas} "

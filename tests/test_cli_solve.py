@@ -54,7 +54,8 @@ def test_sweep_table_lists_each_count(capsys):
 
 
 @pytest.mark.parametrize("poses, fragment", [("30..12", "must go up"), ("a..b", "--poses must be"),
-                                            ("12;20", "--poses must be"), ("3", "Too few poses")])
+                                            ("12;20", "--poses must be"), ("3", "Too few poses"),
+                                            ("0", "must be an int >= 6"), ("-3", "must be an int >= 6")])
 def test_bad_poses_exit_2_with_one_line(capsys, poses, fragment):
     code, out, err = run(capsys, "solve", "--example", "paper-6dof", "--poses", poses)
     assert code == 2 and out == ""
