@@ -32,6 +32,7 @@ __all__ = [
     "information_matrix",
     "log_det",
     "covariance",
+    "singular_detail",
     "a_value",
     "e_value",
     "Bounds",
@@ -97,18 +98,36 @@ def covariance(M: NDArray[np.float64], names: tuple[str, ...] | None = None) -> 
     M = np.asarray(M, dtype=float)
     L = _cholesky(M)
     if L is None:
-        w, V = np.linalg.eigh(M)
-        weak = ""
-        if names is not None:
-            v = np.abs(V[:, 0])
-            top = [names[i] for i in np.argsort(v)[::-1][:3] if v[i] > 0.1]
-            weak = f"; the weakest direction involves {', '.join(top)}"
-        rank = int(np.sum(w > 1e-10 * max(w.max(), 1e-300)))
         raise NotIdentifiableError(
-            f"The information matrix is singular (rank {rank} of {M.shape[0]}): this plan cannot "
-            f"identify all parameters{weak}. Add poses or vary the joints more.")
+            f"The information matrix is singular ({singular_detail(M, names)}): this plan cannot "
+            f"identify all parameters. Add poses or vary the joints more.")
     Linv = _tri_inv(L)
     return Linv.T @ Linv
+
+
+def singular_detail(M: NDArray[np.float64], names: tuple[str, ...] | None = None) -> str:
+    """``"rank r of p; the weakest direction involves a, b"``: what a singular M cannot see.
+
+    Parameters
+    ----------
+    M : ndarray (p, p)
+        A singular (or nearly singular) information matrix.
+    names : tuple of str, optional
+        Parameter names, to name the (up to three) largest entries of the weakest eigenvector.
+
+    Returns
+    -------
+    str
+        One clause for an error message.
+    """
+    w, V = np.linalg.eigh(np.asarray(M, dtype=float))
+    rank = int(np.sum(w > 1e-10 * max(w.max(), 1e-300)))
+    text = f"rank {rank} of {w.size}"
+    if names is not None:
+        v = np.abs(V[:, 0])
+        top = [names[i] for i in np.argsort(v)[::-1][:3] if v[i] > 0.1]
+        text += f"; the weakest direction involves {', '.join(top)}"
+    return text
 
 
 def _tri_inv(L: NDArray[np.float64]) -> NDArray[np.float64]:

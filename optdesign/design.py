@@ -6,6 +6,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ._threads import single_blas_thread
 from ._validation import check_choice, check_int
 from .errors import InvalidInputError, NotIdentifiableError
@@ -26,6 +28,35 @@ def as_model(robot: KinematicModel | str | Path) -> KinematicModel:
         return load_robot(robot)
     raise InvalidInputError(f"The 'robot' parameter of design must be a KinematicModel, a robot file "
                             f"path or an example name. Got {type(robot).__name__} instead.")
+
+
+#: Random poses drawn to check that some plan inside the joint limits identifies every parameter.
+_PROBE_POSES = 64
+
+
+def _check_identifiable(model: KinematicModel) -> None:
+    """Raise when no plan inside the joint limits can identify every parameter.
+
+    Checked once here, for every method: random poses span what any plan can see, so a
+    singular information matrix for them (a joint with no range, a parameter the
+    measurement does not see) means no method can succeed. Without it the candidate methods
+    stopped with their own message and the NLP with a solver error.
+    """
+    from . import criteria as C
+
+    need = -(-model.n_params // model.n_meas)
+    rng = np.random.default_rng(0)
+    k = max(_PROBE_POSES, 4 * need)
+    # Uniform poses and random limit vertices: the vertices spread narrow joints the most.
+    lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
+    vertices = np.where(rng.random((k, lo.size)) < 0.5, lo, hi)
+    q = np.vstack([model.random_poses(k, rng), vertices])
+    M = C.information_matrix(model.weighted_jacobian(q))
+    if not np.isfinite(C.log_det(M)):
+        raise NotIdentifiableError(
+            f"No plan inside the joint limits of {model.name!r} can identify all its parameters: "
+            f"the information of {q.shape[0]} random poses is singular "
+            f"({C.singular_detail(M, model.param_names)}). Check for joints with no range.")
 
 
 def design(robot: KinematicModel | str | Path, poses: int | None = None, method: str = "auto",
@@ -80,6 +111,7 @@ def design(robot: KinematicModel | str | Path, poses: int | None = None, method:
     if criterion not in backend.criteria:
         raise InvalidInputError(f"Method {method!r} does not optimise criterion {criterion!r}; "
                                 f"it supports {', '.join(backend.criteria)}.")
+    _check_identifiable(model)  # after the cheap checks: it computes a Jacobian
     problem = Problem(model=model, poses=poses, criterion=criterion, seed=seed, options=dict(options))
     t0 = time.perf_counter()
     with single_blas_thread():

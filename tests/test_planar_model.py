@@ -76,3 +76,19 @@ def test_model_is_immutable(rng):
 def test_bad_model_parameters_raise(kwargs, fragment):
     with pytest.raises(RobotFileError, match=fragment):
         PlanarModel(**kwargs)
+
+
+@pytest.mark.parametrize("method", ["auto", "pattern", "exchange", "relax", "nlp"])
+def test_a_joint_with_no_range_is_refused_by_every_method(method):
+    # With q2 fixed, every pose of a 2-link arm sees the same M up to a rotation by q1:
+    # x + iy = (l1 + dl1) e^{i(t1 + dth1)} + (l2 + dl2) e^{i(t1 + c + dth2)}, so the four
+    # columns are complex multiples of e^{i t1} and span 2 real dimensions: rank 2 of 4.
+    # No plan can identify the parameters; design says so once, for every method.
+    import optdesign
+    from optdesign import NotIdentifiableError
+
+    arm = PlanarModel([1.0, 1.0], np.radians([-10, 5]), np.radians([10, 5]), 1e-4, name="fixed-elbow")
+    with pytest.raises(NotIdentifiableError, match=r"no range") as e:
+        optdesign.design(arm, method=method, seed=0)
+    msg = str(e.value)
+    assert "rank 2 of 4" in msg and "'fixed-elbow'" in msg and "\n" not in msg
