@@ -14,7 +14,8 @@ from .errors import NotIdentifiableError
 from .models import KinematicModel
 from .plan import Plan
 
-__all__ = ["Evaluation", "evaluate", "default_bounds", "format_evaluation", "position_error_rms"]
+__all__ = ["Evaluation", "evaluate", "default_bounds", "format_evaluation", "format_std", "position_error_rms",
+           "position_rows"]
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from ._validation import readonly
 from .errors import PlanError
 
-__all__ = ["Plan", "load_plan"]
+__all__ = ["Plan", "load_plan", "read_plan_text"]
 
 
 @dataclass(frozen=True, eq=False)

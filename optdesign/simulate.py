@@ -43,7 +43,7 @@ from .evaluation import evaluate, position_error_rms
 from .models import KinematicModel
 from .plan import Plan
 
-__all__ = ["SimulationResult", "simulate", "identify", "DEFAULT_DEVIATION_STD", "CHUNK_RUNS"]
+__all__ = ["SimulationResult", "simulate", "identify", "format_simulation", "DEFAULT_DEVIATION_STD", "CHUNK_RUNS"]
 
 #: Default std of the true parameter deviations per parameter kind, SI (1 mm, 0.1 deg).
 DEFAULT_DEVIATION_STD: dict[str, float] = {"length": 1e-3, "angle": math.radians(0.1)}
