@@ -273,8 +273,8 @@ def pose_polylines(model: KinematicModel, q: NDArray[np.float64]) -> NDArray[np.
     Parameters
     ----------
     model : KinematicModel
-        A :class:`PlanarModel`, or any model with a ``joint_positions(q) -> (m, k, 2|3)``
-        method (an optional hook of the protocol).
+        Any model with a ``joint_positions(q) -> (m, k, 2|3)`` method (an optional hook of
+        the protocol; planar and serial models have it).
     q : ndarray (m, n)
 
     Returns
@@ -283,10 +283,6 @@ def pose_polylines(model: KinematicModel, q: NDArray[np.float64]) -> NDArray[np.
         None when the model offers no silhouette.
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    if isinstance(model, PlanarModel):
-        theta = np.cumsum(q, axis=1)
-        seg = np.stack([model.link_lengths * np.cos(theta), model.link_lengths * np.sin(theta)], axis=-1)
-        return np.concatenate([np.zeros((q.shape[0], 1, 2)), np.cumsum(seg, axis=1)], axis=1)
     hook = getattr(model, "joint_positions", None)
     if callable(hook):
         pts = np.asarray(hook(q), dtype=float)

@@ -109,6 +109,7 @@ def test_pose_silhouettes_end_at_the_measured_points(tmp_path: Path) -> None:
     plan = load_plan("paper-6dof-eq10")
     lines = pose_polylines(model, plan.q)
     assert lines.shape == (12, 7, 2)
+    assert np.array_equal(lines, model.joint_positions(plan.q))  # the model's hook, as for serial arms
     assert np.allclose(lines[:, -1], model.measure(plan.q))
     seg = np.linalg.norm(np.diff(lines, axis=1), axis=-1)
     assert np.allclose(seg, model.link_lengths)

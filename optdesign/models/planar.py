@@ -142,6 +142,17 @@ class PlanarModel(KinematicModel):
                                  self.link_lengths.tolist(), ca.cos, ca.sin)
         return ca.vertcat(*[ca.horzcat(*r) for r in rows])
 
+    def joint_positions(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Points (m, n + 1, 2) of the nominal arm at poses q: the base, each joint, the tip.
+
+        For drawing the poses as arm silhouettes (:func:`optdesign.plot.plot_poses`); the
+        last point is the measured one, ``measure(q)``.
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        theta = np.cumsum(q, axis=1)
+        seg = np.stack([self.link_lengths * np.cos(theta), self.link_lengths * np.sin(theta)], axis=-1)
+        return np.concatenate([np.zeros((q.shape[0], 1, 2)), np.cumsum(seg, axis=1)], axis=1)
+
     def eq4_residual(self, q: NDArray[np.float64]) -> float:
         """The seed paper's eq. (4) residual of poses ``q``; see :func:`optdesign.criteria.eq4_residual`."""
         return eq4_residual(q)
