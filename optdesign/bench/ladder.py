@@ -44,10 +44,10 @@ def run(ctx: Context) -> dict[str, Any]:
     if ctx.quick:
         the_cases = [the_cases[0], the_cases[3], the_cases[5]]
     rows = []
-    for label, model in the_cases:
+    for case, model in the_cases:
         ranges = np.degrees(np.asarray(model.upper) - np.asarray(model.lower))
         for crit in ("D", "A"):
-            ctx.log(f"  ladder: case {label}, criterion {crit}")
+            ctx.log(f"  ladder: case {case}, criterion {crit}")
             res = []
             for meth in methods:
                 r = run_method(model, m, meth, crit, seed=ctx.seed)
@@ -69,7 +69,7 @@ def run(ctx: Context) -> dict[str, Any]:
             rest = [r for r in ok if r["method"] not in top]
             winner = ok[0] if ok else None
             margin = (ok[0][key] - rest[0][key]) if ok and rest else None
-            rows.append({"case": label, "ranges_deg": ranges.tolist(), "all_below_pi": bool(np.all(ranges < 180)),
+            rows.append({"case": case, "ranges_deg": ranges.tolist(), "all_below_pi": bool(np.all(ranges < 180)),
                          "criterion": crit, "bound_source": None if bounds is None else bounds.source,
                          "results": res, "winner": None if winner is None else winner["method"], "winners": top,
                          "runner_up": rest[0]["method"] if rest else None, "margin": margin})

@@ -206,7 +206,7 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
         "(`position_error_rms`) is the RMS, shown in the last row (for regular/random: the mean over draws "
         "of the map's maximum over the workspace sample).",
         "",
-        f"Median std over the draws (the mean is pulled up by nearly singular draws):",
+        "Median std over the draws (the mean is pulled up by nearly singular draws):",
         "",
         md_table(["joint", "regular dq", "regular dL", "random dq", "random dL"], med),
         "",

@@ -201,7 +201,7 @@ def identifiability_report(model: KinematicModel, n_poses: int = 200, seed: int 
     beta = np.round(beta, 12)
     K = np.zeros((rank, p))
     pos = {int(j): i for i, j in enumerate(kept)}   # full index -> row of the base vector
-    for i, j in enumerate(order):
+    for j in order:
         K[pos[int(j)], j] = 1.0
     for c, j in enumerate(piv[rank:]):
         for i, jk in enumerate(order):
