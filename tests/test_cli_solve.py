@@ -84,3 +84,13 @@ def test_status_line_does_not_stutter():
 
     for name, text in STATUSES.items():
         assert not text.lower().startswith(name.replace("_", " ")) and "(" not in text, name
+
+
+@pytest.mark.parametrize("command", ["solve", "pattern"])
+@pytest.mark.parametrize("out", ["", "plan.txt"])
+def test_unwritable_out_is_refused_before_work(tmp_path, capsys, command, out):
+    # An empty --out used to be ignored silently (exit 0, no file); both commands now refuse
+    # it, and an unknown suffix, with one line and exit 2.
+    code, stdout, err = run(capsys, command, "--example", "paper-2dof", "--out", str(tmp_path / out) if out else "")
+    assert code == 2 and stdout == "" and len(err.strip().splitlines()) == 1
+    assert "plan format" in err and list(tmp_path.iterdir()) == []

@@ -31,6 +31,10 @@ def run(args: argparse.Namespace) -> int:
     from ..export import write_plan
     from .solve import parse_count
 
+    if args.out is not None:
+        from ..export import check_plan_output
+
+        check_plan_output(args.out, degrees=args.degrees)  # the same checks as solve, before any work
     model = robot_from_args(args)
     res = pattern_plan(model, parse_count(args.poses), family=args.family)
     plan = res.plan if res.plan is not None else res.rule2_plan

@@ -68,7 +68,7 @@ def sweep_path(path: str, m: int) -> str:
 
 def run(args: argparse.Namespace) -> int:
     counts = parse_poses(args.poses)
-    if args.out:
+    if args.out is not None:  # '' too: an empty name is refused, not silently ignored
         from ..export import check_plan_output
 
         check_plan_output(args.out, degrees=args.degrees)  # fail before solving, not after
@@ -108,7 +108,7 @@ def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa
             print()
         if res.evaluation is not None:
             print(format_evaluation(res.evaluation))
-        if args.out:
+        if args.out and res.plan is not None:
             print(f"plan written to {args.out}")
     if not res.success:
         sys.stderr.write(f"optdesign solve: status {res.status}: {res.message}\n")
