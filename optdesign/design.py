@@ -13,7 +13,7 @@ from ._validation import check_choice, check_int
 from .errors import InvalidInputError, NotIdentifiableError
 from .models import KinematicModel
 from .result import Result
-from .solvers import CRITERIA, Problem, available_methods, get_method
+from .solvers import CRITERIA, Problem, get_method
 
 __all__ = ["design", "as_model"]
 
@@ -103,10 +103,6 @@ def design(robot: KinematicModel | str | Path, poses: int | None = None, method:
     criterion = check_choice(str(criterion).upper(), "criterion", "design", CRITERIA)
     if seed is not None:
         seed = check_int(seed, "seed", "design", minimum=0)
-    if not isinstance(method, str) or method not in available_methods():
-        known = ", ".join(repr(m) for m in available_methods()) or "(none: no design method is installed)"
-        raise InvalidInputError(f"The 'method' parameter of design must be one of {known}. "
-                                f"Got {method!r} instead.")
     backend = get_method(method)
     if criterion not in backend.criteria:
         raise InvalidInputError(f"Method {method!r} does not optimise criterion {criterion!r}; "

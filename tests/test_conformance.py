@@ -227,3 +227,17 @@ def test_deterministic_for_a_fixed_seed(method: str, problem: str, criterion: st
         assert b.plan is None
     else:
         np.testing.assert_array_equal(a.plan.q, b.plan.q)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_refuses_an_unknown_option(method: str) -> None:
+    # A misspelt option must not be ignored silently (pattern used to drop it); every
+    # backend says so in one line naming the method, before any work.
+    with pytest.raises(optdesign.InvalidInputError, match=rf"Unknown option\(s\) famly for method '{method}'") as e:
+        optdesign.design("paper-2dof", poses=2, method=method, seed=0, famly="extended")
+    assert "\n" not in str(e.value)
+
+
+def test_a_method_that_is_not_a_name_is_refused_in_one_line() -> None:
+    with pytest.raises(optdesign.InvalidInputError, match="The 'method' parameter of design must be one of"):
+        optdesign.design("paper-2dof", method=["nlp"])  # type: ignore[arg-type]

@@ -12,7 +12,7 @@ import importlib
 import importlib.util
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
 from ..models import KinematicModel
 from ..result import Result
@@ -44,6 +44,33 @@ class Problem:
     criterion: str = "D"
     seed: int | None = None
     options: dict[str, Any] = field(default_factory=dict)
+
+    def merged_options(self, defaults: Mapping[str, Any], method: str) -> dict[str, Any]:
+        """The method's ``defaults`` updated by the user's options.
+
+        Parameters
+        ----------
+        defaults : mapping
+            Every option the method knows, with its default.
+        method : str
+            The method's name, for the message.
+
+        Returns
+        -------
+        dict
+
+        Raises
+        ------
+        InvalidInputError
+            An option the method does not know (a typo must not be ignored silently).
+        """
+        from ..errors import InvalidInputError
+
+        unknown = sorted(set(self.options) - set(defaults))
+        if unknown:
+            raise InvalidInputError(f"Unknown option(s) {', '.join(unknown)} for method {method!r}; "
+                                    f"allowed: {', '.join(sorted(defaults)) or 'none'}.")
+        return {**defaults, **self.options}
 
 
 class Method(ABC):
@@ -84,9 +111,10 @@ def get_method(name: str) -> Method:
     """The method registered under ``name`` (raises InvalidInputError if unknown or unavailable)."""
     from ..errors import InvalidInputError
 
-    if name not in METHODS or importlib.util.find_spec(_spec(name)[0]) is None:
-        raise InvalidInputError(f"The 'method' parameter of design must be one of "
-                                f"{', '.join(repr(m) for m in available_methods())}. Got {name!r} instead.")
+    if not isinstance(name, str) or name not in available_methods():
+        known = ", ".join(repr(m) for m in available_methods()) or "(none: no design method is installed)"
+        raise InvalidInputError(f"The 'method' parameter of design must be one of {known}. "
+                                f"Got {name!r} instead.")
     mod, cls = _spec(name)
     method: Method = getattr(importlib.import_module(mod), cls)()
     if not method.is_installed():

@@ -33,8 +33,9 @@ class PatternMethod(Method):
     def solve(self, problem: Problem) -> Result:
         from ..patterns import pattern_plan
 
+        opts = problem.merged_options({"family": "paper"}, self.name)
         t0 = time.perf_counter()
-        pr = pattern_plan(problem.model, problem.poses, family=problem.options.get("family", "paper"))
+        pr = pattern_plan(problem.model, problem.poses, family=opts["family"])
         elapsed = time.perf_counter() - t0
         plan = pr.plan if pr.status == OPTIMAL else pr.rule2_plan
         ev = None
