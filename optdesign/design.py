@@ -100,7 +100,8 @@ def design(robot: KinematicModel | str | Path, poses: int | None = None, method:
                 f"Too few poses to identify the parameters of {model.name!r}: the 'poses' parameter "
                 f"of design must be an int >= {need} ({model.n_params} parameters, {model.n_meas} "
                 f"measured coordinates per pose). Got {poses} instead.")
-    criterion = check_choice(str(criterion).upper(), "criterion", "design", CRITERIA)
+    criterion = check_choice(criterion.upper() if isinstance(criterion, str) else criterion,
+                             "criterion", "design", CRITERIA)
     if seed is not None:
         seed = check_int(seed, "seed", "design", minimum=0)
     backend = get_method(method)

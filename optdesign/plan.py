@@ -64,6 +64,9 @@ class Plan:
             raise PlanError(f"A plan's joint names must be non-empty strings; got {list(names)}.")
         if len(names) != q.shape[1]:
             raise PlanError(f"A plan with {q.shape[1]} columns needs {q.shape[1]} joint names; got {len(names)}.")
+        if len(set(names)) != len(names):  # a column could not be told from its twin
+            dup = sorted({n for n in names if names.count(n) > 1})
+            raise PlanError(f"A plan's joint names must be distinct; {', '.join(dup)} appears twice or more.")
         object.__setattr__(self, "q", readonly(q))
         object.__setattr__(self, "joint_names", names)
 

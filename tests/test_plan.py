@@ -70,3 +70,23 @@ def test_format_table_is_in_degrees_and_millimetres():
     assert "a [deg]" in lines[0] and "b [mm]" in lines[0]
     assert lines[1].split()[1:] == ["90.000", "250.000"]
     assert lines[2].split()[1:] == ["-180.000", "0.000"]
+
+
+def test_duplicate_joint_names_are_refused_in_csv_and_in_code(tmp_path) -> None:
+    from optdesign import Plan, PlanError, load_plan
+
+    with pytest.raises(PlanError, match="distinct; q1 appears"):
+        Plan([[0.0, 1.0]], ("q1", "q1"))
+    p = tmp_path / "dup.csv"
+    p.write_text("a,b,a\n0,1,2\n")
+    with pytest.raises(PlanError, match="distinct; a appears") as e:
+        load_plan(p)
+    assert "\n" not in str(e.value)
+
+
+def test_criterion_of_the_wrong_type_is_reported_as_given() -> None:
+    import optdesign
+
+    with pytest.raises(optdesign.InvalidInputError, match="Got None instead"):
+        optdesign.design("paper-2dof", criterion=None)  # type: ignore[arg-type]
+    assert optdesign.design("paper-2dof", criterion="a", method="pattern").criterion == "A"
