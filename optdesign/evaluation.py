@@ -129,14 +129,9 @@ def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
     NotIdentifiableError
         The plan's information matrix is singular.
     """
-    q_in = plan.q if isinstance(plan, Plan) else plan
-    q = model.check_plan(q_in, "evaluate", tol=1e-9 if check_limits else np.inf)
-    if isinstance(plan, Plan) and plan.joint_names != model.joint_names and \
-            plan.joint_names != tuple(f"q{i + 1}" for i in range(model.n_joints)):
-        from .errors import PlanError
-
-        raise PlanError(f"The plan's joint names {list(plan.joint_names)} do not match the robot's "
-                        f"{list(model.joint_names)}.")
+    tol = 1e-9 if check_limits else np.inf
+    q = plan.check_for(model, "evaluate", tol) if isinstance(plan, Plan) else \
+        model.check_plan(plan, "evaluate", tol=tol)
     m, p = q.shape[0], model.n_params
     if m * model.n_meas < p:
         raise NotIdentifiableError(

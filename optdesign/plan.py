@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from ._validation import readonly
 from .errors import PlanError
+from .models.base import LIMIT_TOL
 
 __all__ = ["Plan", "load_plan", "read_plan_text"]
 
@@ -85,6 +86,35 @@ class Plan:
         kw = dict(q=self.q, joint_names=self.joint_names, robot=self.robot, source=self.source)
         kw.update(changes)
         return Plan(**kw)
+
+    def check_for(self, model: Any, where: str = "evaluate", tol: float = LIMIT_TOL) -> NDArray[np.float64]:
+        """The poses, checked against ``model``: columns, finite values, joint limits, joint names.
+
+        Parameters
+        ----------
+        model : KinematicModel
+        where : str
+            The function or command named in the messages.
+        tol : float
+            Tolerance on the joint limits (``np.inf`` to skip them).
+
+        Returns
+        -------
+        ndarray (m, n)
+            The poses, radians (metres for prismatic joints).
+
+        Raises
+        ------
+        PlanError
+            Wrong shape, non-finite values, a pose outside the limits, or joint names that
+            are neither the robot's nor the default ``q1..qn``.
+        """
+        q = model.check_plan(self.q, where, tol=tol)
+        default = tuple(f"q{i + 1}" for i in range(model.n_joints))
+        if self.joint_names not in (tuple(model.joint_names), default):
+            raise PlanError(f"The plan's joint names {list(self.joint_names)} do not match the robot's "
+                            f"{list(model.joint_names)}.")
+        return q
 
     def format_table(self, joint_types: tuple[str, ...] | None = None) -> str:
         """The poses as a readable table: degrees for revolute joints, mm for prismatic ones."""

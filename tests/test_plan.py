@@ -90,3 +90,28 @@ def test_criterion_of_the_wrong_type_is_reported_as_given() -> None:
     with pytest.raises(optdesign.InvalidInputError, match="Got None instead"):
         optdesign.design("paper-2dof", criterion=None)  # type: ignore[arg-type]
     assert optdesign.design("paper-2dof", criterion="a", method="pattern").criterion == "A"
+
+
+def test_check_for_is_the_one_check_of_evaluate_and_export(tmp_path) -> None:
+    # Renamed joints are refused with the same message by the library and by the CLI export.
+    import optdesign
+    from optdesign.cli import main
+
+    model = optdesign.load_example("paper-6dof")
+    plan = optdesign.load_plan("paper-6dof-eq10").replace(joint_names=tuple("abcdef"))
+    msg = "The plan's joint names ['a', 'b', 'c', 'd', 'e', 'f'] do not match the robot's"
+    for call in (lambda: plan.check_for(model), lambda: optdesign.evaluate(model, plan)):
+        with pytest.raises(PlanError, match=msg.replace("[", r"\[").replace("]", r"\]")):
+            call()
+    src = tmp_path / "renamed.csv"
+    plan.to_csv(src)
+    import io
+    import contextlib
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        code = main(["export", str(src), "--to", str(tmp_path / "out.yaml"), "--example", "paper-6dof"])
+    assert code == 2 and msg in err.getvalue() and not (tmp_path / "out.yaml").exists()
+    # the default names q1..qn and the robot's own names pass, and the poses come back unchanged
+    assert np.array_equal(optdesign.load_plan("paper-6dof-eq10").check_for(model),
+                          optdesign.load_plan("paper-6dof-eq10").q)

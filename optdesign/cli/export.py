@@ -43,15 +43,10 @@ def run(args: argparse.Namespace) -> int:
         check_plan_output(args.to, args.format, args.degrees)
     plan = load_plan(args.plan)
     if args.robot or args.example:
-        from ..errors import PlanError
         from ._common import robot_from_args
 
         model = robot_from_args(args)
-        model.check_plan(plan.q, "export")  # columns, finite values, joint limits
-        default = tuple(f"q{i + 1}" for i in range(model.n_joints))
-        if plan.joint_names not in (model.joint_names, default):
-            raise PlanError(f"The plan's joint names {list(plan.joint_names)} do not match the robot's "
-                            f"{list(model.joint_names)}.")
+        plan.check_for(model, "export")  # columns, finite values, joint limits, names
         if not plan.robot:
             plan = plan.replace(robot=model.name)
     if to_stdout:
