@@ -13,7 +13,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import criteria as C
-from ..evaluation import default_bounds
 from ..models import KinematicModel
 
 #: Methods the suite tries, in the order its tables list them.
@@ -143,15 +142,15 @@ def run_method(model: KinematicModel, m: int | None, method: str, criterion: str
 
 
 def tightest_bounds(model: KinematicModel, m: int, results: list[dict[str, Any]]) -> C.Bounds | None:
-    """The tightest certified bounds among the model's closed form and those the methods report."""
-    cands = [default_bounds(model, m)] + [r.get("bounds") for r in results]
-    cands = [b for b in cands if b is not None]
-    if not cands:
-        return None
-    ld = min(b.log_det_max for b in cands)
-    a = max(b.a_min for b in cands)
-    src = "+".join(sorted({b.source for b in cands}))
-    return C.Bounds(ld, a, src)
+    """The tightest certified bounds among the model's closed form and those the methods report.
+
+    The solvers' own combination (:func:`optdesign.solvers._common.tightest_bounds`), so the
+    report names the source of each component as a Result does.
+    """
+    from ..solvers._common import model_bounds
+    from ..solvers._common import tightest_bounds as tightest
+
+    return tightest(model_bounds(model, m), *(r.get("bounds") for r in results))
 
 
 def efficiencies(r: dict[str, Any], bounds: C.Bounds | None, p: int) -> tuple[float | None, float | None]:
