@@ -70,6 +70,7 @@ class Evaluation:
 
     @property
     def n_poses(self) -> int:
+        """Number of poses m of the plan."""
         return int(self.q.shape[0])
 
     def to_dict(self) -> dict[str, Any]:

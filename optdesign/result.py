@@ -5,6 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from .criteria import Bounds
 from .evaluation import Evaluation
 from .plan import Plan
@@ -79,7 +82,7 @@ class Result:
         return self.status in (OPTIMAL, CONVERGED)
 
     @property
-    def x(self):  # noqa: ANN201 - scipy-style alias
+    def x(self) -> NDArray[np.float64] | None:
         """The poses (m, n), radians, as in ``scipy.optimize``."""
         return None if self.plan is None else self.plan.q
 
@@ -94,8 +97,6 @@ class Result:
 
 
 def _jsonable(x: Any) -> Any:
-    import numpy as np
-
     if isinstance(x, dict):
         return {str(k): _jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
