@@ -15,7 +15,7 @@ from .models import KinematicModel
 from .result import Result
 from .solvers import CRITERIA, Problem, get_method
 
-__all__ = ["design", "as_model"]
+__all__ = ["design", "as_model", "check_pose_count"]
 
 
 def as_model(robot: KinematicModel | str | Path) -> KinematicModel:
@@ -28,6 +28,36 @@ def as_model(robot: KinematicModel | str | Path) -> KinematicModel:
         return load_robot(robot)
     raise InvalidInputError(f"The 'robot' parameter of design must be a KinematicModel, a robot file "
                             f"path or an example name. Got {type(robot).__name__} instead.")
+
+
+def check_pose_count(model: KinematicModel, poses: Any) -> int:
+    """``poses`` as an int, or raise when it cannot identify the parameters of ``model``.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    poses : int
+        The number of poses asked for.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    InvalidInputError
+        ``poses`` is not an integer.
+    NotIdentifiableError
+        Fewer measurements than parameters (or no poses): no plan of that size identifies them.
+    """
+    poses = check_int(poses, "poses", "design")
+    need = max(1, -(-model.n_params // model.n_meas))
+    if poses < need:
+        raise NotIdentifiableError(
+            f"Too few poses to identify the parameters of {model.name!r}: the 'poses' parameter "
+            f"of design must be an int >= {need} ({model.n_params} parameters, {model.n_meas} "
+            f"measured coordinates per pose). Got {poses} instead.")
+    return poses
 
 
 #: Random poses drawn to check that some plan inside the joint limits identifies every parameter.
@@ -93,13 +123,7 @@ def design(robot: KinematicModel | str | Path, poses: int | None = None, method:
     """
     model = as_model(robot)
     if poses is not None:
-        poses = check_int(poses, "poses", "design")
-        need = max(1, -(-model.n_params // model.n_meas))
-        if poses < need:  # fewer measurements than parameters (or no poses): nothing is identified
-            raise NotIdentifiableError(
-                f"Too few poses to identify the parameters of {model.name!r}: the 'poses' parameter "
-                f"of design must be an int >= {need} ({model.n_params} parameters, {model.n_meas} "
-                f"measured coordinates per pose). Got {poses} instead.")
+        poses = check_pose_count(model, poses)
     criterion = check_choice(criterion.upper() if isinstance(criterion, str) else criterion,
                              "criterion", "design", CRITERIA)
     if seed is not None:

@@ -94,3 +94,12 @@ def test_unwritable_out_is_refused_before_work(tmp_path, capsys, command, out):
     code, stdout, err = run(capsys, command, "--example", "paper-2dof", "--out", str(tmp_path / out) if out else "")
     assert code == 2 and stdout == "" and len(err.strip().splitlines()) == 1
     assert "plan format" in err and list(tmp_path.iterdir()) == []
+
+
+def test_sweep_checks_every_count_before_solving(tmp_path, capsys):
+    # 3 poses cannot identify the 12 parameters of paper-6dof (6 poses x 2 coordinates at
+    # least): the sweep 12,3 stops before solving 12, so no plan-m12.csv is left behind.
+    code, out, err = run(capsys, "solve", "--example", "paper-6dof", "--poses", "12,3",
+                         "--out", str(tmp_path / "plan.csv"))
+    assert code == 2 and out == "" and "int >= 6" in err and "Got 3" in err
+    assert list(tmp_path.iterdir()) == []

@@ -74,6 +74,10 @@ def run(args: argparse.Namespace) -> int:
         check_plan_output(args.out, degrees=args.degrees)  # fail before solving, not after
     model = robot_from_args(args)
     if len(counts) > 1:
+        from ..design import check_pose_count
+
+        for m in counts:  # every count before the first solve: no half-written sweep
+            check_pose_count(model, m)
         return _run_sweep(args, model, counts)
     return _run_one(args, model, counts[0])
 
