@@ -77,13 +77,30 @@ def test_tutorial_commands_run_as_written(tutorial_dir: Path, capsys: pytest.Cap
         assert (tutorial_dir / name).stat().st_size > 0, name
 
 
-def test_tutorial_evaluate_output_is_what_it_shows(tutorial_dir: Path,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
-    shown = re.search(r"\$ (optdesign evaluate my-arm\.toml[^\n]*)\n(.*?)\n  \.\.\.", TUTORIAL, flags=re.S)
-    assert shown is not None
-    assert main(shlex.split(shown.group(1))[1:]) == 0
-    printed = capsys.readouterr().out
-    assert printed.startswith(shown.group(2))
+def shown_outputs(text: str) -> list[tuple[str, list[str]]]:
+    """``$ optdesign ...`` blocks: the command and the output lines shown (``...`` elides)."""
+    out = []
+    for block in blocks(text, ""):
+        lines = block.rstrip("\n").splitlines()
+        if lines and lines[0].startswith("$ optdesign "):
+            out.append((lines[0][2:], lines[1:]))
+    return out
+
+
+@pytest.mark.parametrize("doc", ["README", "tutorial"])
+def test_shown_output_is_what_the_command_prints(doc: str, tutorial_dir: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    shown = shown_outputs(README if doc == "README" else TUTORIAL)
+    assert shown
+    for cmd, lines in shown:
+        assert main(shlex.split(cmd)[1:]) == 0
+        printed = capsys.readouterr().out.splitlines()
+        at = 0
+        for line in lines:  # each shown line, in order; '...' skips any number of lines
+            if line.strip() == "...":
+                continue
+            assert line in printed[at:], f"{cmd}: {line!r} not printed"
+            at = printed.index(line, at) + 1
 
 
 def test_tutorial_python_api_runs(tutorial_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
