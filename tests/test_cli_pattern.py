@@ -67,3 +67,13 @@ def test_bad_input_is_one_line_and_exit_2(capsys, tmp_path):
     assert main(["pattern", "--example", "paper-6dof", "--poses", "two"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--poses" in err
+
+
+def test_a_spatial_robot_gets_a_message_without_class_names(capsys):
+    # The user named a robot, not a class: the message says what to do instead.
+    from optdesign.cli import main
+
+    code = main(["pattern", "--example", "ur5"])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "planar chains only" in err and "'ur5'" in err and "Model" not in err

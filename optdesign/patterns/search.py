@@ -478,9 +478,8 @@ def _as_planar(robot: Any) -> PlanarModel:
 
     model = robot if isinstance(robot, KinematicModel) else as_model(robot)
     if not isinstance(model, PlanarModel):
-        raise InvalidInputError(f"The 'robot' parameter of pattern_plan must be a planar chain "
-                                f"(kind = \"planar\"); got a {type(model).__name__}. The paper's patterns "
-                                "hold for planar chains only.")
+        raise InvalidInputError(f"The paper's patterns hold for planar chains only (kind = \"planar\"); "
+                                f"{model.name!r} is not one. Use another method (e.g. auto, nlp).")
     if not MIN_LINKS <= model.n_joints <= MAX_LINKS:
         raise InvalidInputError(f"The 'robot' parameter of pattern_plan must have {MIN_LINKS} to {MAX_LINKS} "
                                 f"links. Got {model.n_joints} instead.")
