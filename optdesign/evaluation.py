@@ -109,7 +109,8 @@ def _eq4(model: KinematicModel, q: NDArray[np.float64]) -> float | None:
 
 
 def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
-             bounds: C.Bounds | None = None, check_limits: bool = True) -> Evaluation:
+             bounds: C.Bounds | None = None, check_limits: bool = True, *,
+             where: str = "evaluate") -> Evaluation:
     """Evaluate a plan on a robot.
 
     Parameters
@@ -122,6 +123,8 @@ def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
         closed-form bounds (Hadamard for planar chains), else none.
     check_limits : bool
         Reject poses outside the joint limits (default True).
+    where : str
+        The function or command named in error messages (``"simulate"``, ``"plot"``, ...).
 
     Raises
     ------
@@ -131,8 +134,8 @@ def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
         The plan's information matrix is singular.
     """
     tol = 1e-9 if check_limits else np.inf
-    q = plan.check_for(model, "evaluate", tol) if isinstance(plan, Plan) else \
-        model.check_plan(plan, "evaluate", tol=tol)
+    q = plan.check_for(model, where, tol) if isinstance(plan, Plan) else \
+        model.check_plan(plan, where, tol=tol)
     m, p = q.shape[0], model.n_params
     if m * model.n_meas < p:
         raise NotIdentifiableError(

@@ -88,7 +88,7 @@ def plan_covariance(model: KinematicModel, plan: Plan | NDArray[np.float64]) -> 
     PlanError, NotIdentifiableError
         As :func:`optdesign.evaluate`.
     """
-    return evaluate(model, plan).covariance  # the same checks and messages as everywhere else
+    return evaluate(model, plan, where="plot").covariance  # the same checks and messages as everywhere else
 
 
 @dataclass(frozen=True)
@@ -468,7 +468,7 @@ def plot_poses(model: KinematicModel, plans: Plan | Sequence[Plan], out: str | P
     plans_ = _plans(plans)
     labels_ = _labels(plans_, labels)
     for p in plans_:
-        evaluate(model, p)  # shape, limits, names: the usual messages
+        evaluate(model, p, where="plot")  # shape, limits, names: the usual messages
     k = len(plans_)
     lines = [pose_polylines(model, p.q) for p in plans_]
     view = "silhouettes" if all(ln is not None for ln in lines) else "measured_points"
@@ -532,7 +532,7 @@ def plot_std(model: KinematicModel, plans: Plan | Sequence[Plan], out: str | Pat
     path = _check_out(out)
     plans_ = _plans(plans)
     labels_ = _labels(plans_, labels)
-    evs = [evaluate(model, p) for p in plans_]
+    evs = [evaluate(model, p, where="plot") for p in plans_]
     kinds = np.array(model.param_kinds)
     groups = [(kind, unit, factor) for kind, unit, factor in
               (("length", "mm", 1e3), ("angle", "mdeg", np.degrees(1.0) * 1e3)) if np.any(kinds == kind)]

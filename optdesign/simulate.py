@@ -336,7 +336,7 @@ def simulate(model: KinematicModel, plan: Plan | NDArray[np.float64], runs: int 
     seed = check_int(seed, "seed", where, minimum=0)
     if n_jobs is not None:
         n_jobs = check_int(n_jobs, "n_jobs", where, minimum=1)
-    ev = evaluate(model, plan)  # checks limits, shape and identifiability
+    ev = evaluate(model, plan, where="simulate")  # checks limits, shape and identifiability
     q = ev.q
     dev = _deviation_vector(model, deviation_std)
 

@@ -99,3 +99,12 @@ def test_progress_is_the_shared_bar(monkeypatch):
     monkeypatch.setattr("sys.stderr", quiet)
     assert main(args) == 0
     assert quiet.text == ""
+
+
+def test_plan_errors_name_the_command_that_read_the_plan(capsys):
+    # A 6-joint plan on the 2-link robot: plot and simulate say so in their own name.
+    for argv, where in ((["simulate", "--runs", "2", "--jobs", "1"], "simulate"),
+                        (["plot", "std", "--out", "/tmp/never-written.png"], "plot")):
+        code = main(argv + ["--example", "paper-2dof", "--plan", "paper-6dof-eq10"])
+        err = capsys.readouterr().err
+        assert code == 2 and f"The plan given to {where} must have 2 columns" in err
