@@ -9,11 +9,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import criteria as C
+from ._validation import readonly
 from .errors import NotIdentifiableError
 from .models import KinematicModel
 from .plan import Plan
 
-__all__ = ["Evaluation", "evaluate", "default_bounds", "format_evaluation", "position_error_rms"]
+__all__ = ["Evaluation", "evaluate", "default_bounds", "format_evaluation", "format_std", "position_error_rms",
+           "position_rows"]
 
 
 @dataclass(frozen=True)
@@ -29,6 +31,9 @@ class Evaluation:
         ``"length"`` (m) or ``"angle"`` (rad) per parameter.
     std : ndarray (p,)
         Predicted std of each identified parameter (m or rad).
+    covariance : ndarray (p, p)
+        ``M^-1``, the covariance of the identified parameters (SI units); ``std`` is the
+        square root of its diagonal.
     q : ndarray (m, n)
         The poses, radians.
     joint_names : tuple of str
@@ -51,6 +56,7 @@ class Evaluation:
     params: tuple[str, ...]
     param_kinds: tuple[str, ...]
     std: NDArray[np.float64]
+    covariance: NDArray[np.float64]
     q: NDArray[np.float64]
     joint_names: tuple[str, ...]
     log_det: float
@@ -64,6 +70,7 @@ class Evaluation:
 
     @property
     def n_poses(self) -> int:
+        """Number of poses m of the plan."""
         return int(self.q.shape[0])
 
     def to_dict(self) -> dict[str, Any]:
@@ -102,7 +109,8 @@ def _eq4(model: KinematicModel, q: NDArray[np.float64]) -> float | None:
 
 
 def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
-             bounds: C.Bounds | None = None, check_limits: bool = True) -> Evaluation:
+             bounds: C.Bounds | None = None, check_limits: bool = True, *,
+             where: str = "evaluate") -> Evaluation:
     """Evaluate a plan on a robot.
 
     Parameters
@@ -115,6 +123,8 @@ def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
         closed-form bounds (Hadamard for planar chains), else none.
     check_limits : bool
         Reject poses outside the joint limits (default True).
+    where : str
+        The function or command named in error messages (``"simulate"``, ``"plot"``, ...).
 
     Raises
     ------
@@ -123,14 +133,9 @@ def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
     NotIdentifiableError
         The plan's information matrix is singular.
     """
-    q_in = plan.q if isinstance(plan, Plan) else plan
-    q = model.check_plan(q_in, "evaluate", tol=1e-9 if check_limits else np.inf)
-    if isinstance(plan, Plan) and plan.joint_names != model.joint_names and \
-            plan.joint_names != tuple(f"q{i + 1}" for i in range(model.n_joints)):
-        from .errors import PlanError
-
-        raise PlanError(f"The plan's joint names {list(plan.joint_names)} do not match the robot's "
-                        f"{list(model.joint_names)}.")
+    tol = 1e-9 if check_limits else np.inf
+    q = plan.check_for(model, where, tol) if isinstance(plan, Plan) else \
+        model.check_plan(plan, where, tol=tol)
     m, p = q.shape[0], model.n_params
     if m * model.n_meas < p:
         raise NotIdentifiableError(
@@ -149,7 +154,8 @@ def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
         robot=model.name,
         params=model.param_names,
         param_kinds=model.param_kinds,
-        std=np.sqrt(np.diag(cov)),
+        std=readonly(np.sqrt(np.diag(cov))),
+        covariance=readonly(cov),
         q=q,
         joint_names=model.joint_names,
         log_det=ld,

@@ -19,8 +19,9 @@ from numpy.typing import NDArray
 
 from ._validation import readonly
 from .errors import PlanError
+from .models.base import LIMIT_TOL
 
-__all__ = ["Plan", "load_plan"]
+__all__ = ["Plan", "load_plan", "read_plan_text"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,6 +65,9 @@ class Plan:
             raise PlanError(f"A plan's joint names must be non-empty strings; got {list(names)}.")
         if len(names) != q.shape[1]:
             raise PlanError(f"A plan with {q.shape[1]} columns needs {q.shape[1]} joint names; got {len(names)}.")
+        if len(set(names)) != len(names):  # a column could not be told from its twin
+            dup = sorted({n for n in names if names.count(n) > 1})
+            raise PlanError(f"A plan's joint names must be distinct; {', '.join(dup)} appears twice or more.")
         object.__setattr__(self, "q", readonly(q))
         object.__setattr__(self, "joint_names", names)
 
@@ -82,6 +86,35 @@ class Plan:
         kw = dict(q=self.q, joint_names=self.joint_names, robot=self.robot, source=self.source)
         kw.update(changes)
         return Plan(**kw)
+
+    def check_for(self, model: Any, where: str = "evaluate", tol: float = LIMIT_TOL) -> NDArray[np.float64]:
+        """The poses, checked against ``model``: columns, finite values, joint limits, joint names.
+
+        Parameters
+        ----------
+        model : KinematicModel
+        where : str
+            The function or command named in the messages.
+        tol : float
+            Tolerance on the joint limits (``np.inf`` to skip them).
+
+        Returns
+        -------
+        ndarray (m, n)
+            The poses, radians (metres for prismatic joints).
+
+        Raises
+        ------
+        PlanError
+            Wrong shape, non-finite values, a pose outside the limits, or joint names that
+            are neither the robot's nor the default ``q1..qn``.
+        """
+        q = model.check_plan(self.q, where, tol=tol)
+        default = tuple(f"q{i + 1}" for i in range(model.n_joints))
+        if self.joint_names not in (tuple(model.joint_names), default):
+            raise PlanError(f"The plan's joint names {list(self.joint_names)} do not match the robot's "
+                            f"{list(model.joint_names)}.")
+        return q
 
     def format_table(self, joint_types: tuple[str, ...] | None = None) -> str:
         """The poses as a readable table: degrees for revolute joints, mm for prismatic ones."""
@@ -118,12 +151,7 @@ class Plan:
         """Read a plan written by :meth:`to_csv` (or any CSV with a joint-name header)."""
         where = str(path)
         if text is None:
-            try:
-                text = Path(path).read_text()
-            except OSError as e:
-                raise PlanError(f"Cannot read plan file {where}: {e.strerror or e}.") from None
-            except UnicodeDecodeError:
-                raise PlanError(f"Plan file {where} is not a text file.") from None
+            text = read_plan_text(path)
         text = text.removeprefix("\ufeff")  # the byte-order mark spreadsheet programs put first
         meta: dict[str, str] = {}
         lines = []
@@ -220,17 +248,24 @@ class Plan:
     def from_json(cls, path: str | Path) -> "Plan":
         """Read a plan written by :meth:`to_json` (also accepts ``optdesign solve --json`` output)."""
         where = str(path)
+        text = read_plan_text(path)
         try:
-            d = json.loads(Path(path).read_text())
-        except OSError as e:
-            raise PlanError(f"Cannot read plan file {where}: {e.strerror or e}.") from None
-        except UnicodeDecodeError:
-            raise PlanError(f"Plan file {where} is not a text file.") from None
+            d = json.loads(text)
         except json.JSONDecodeError as e:
             raise PlanError(f"Plan file {where} is not valid JSON: {e.msg} (line {e.lineno}).") from None
         if not isinstance(d, dict):
             raise PlanError(f"Plan file {where} must hold a JSON object.")
         return cls.from_dict(d, where)
+
+
+def read_plan_text(path: str | Path) -> str:
+    """The text of a plan file; :class:`PlanError` (one line) when it cannot be read as text."""
+    try:
+        return Path(path).read_text()
+    except OSError as e:
+        raise PlanError(f"Cannot read plan file {path}: {e.strerror or e}.") from None
+    except UnicodeDecodeError:
+        raise PlanError(f"Plan file {path} is not a text file.") from None
 
 
 def _is_number(text: str) -> bool:

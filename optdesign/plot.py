@@ -18,8 +18,8 @@ usable and testable without matplotlib.
   falls in it. For a planar chain rho does not depend on q1 (a rotation of the
   whole arm rotates the Jacobian's rows and leaves ``trace(J C J^T)``
   unchanged), which the sampler exploits.
-- ``poses``: the arm silhouettes of a plan (planar chains), or the measured
-  points in 3-D for other models.
+- ``poses``: the arm silhouettes of a plan (planar chains in 2-D, serial arms in
+  3-D), or the measured points for models that do not give their joint positions.
 - ``std``: the predicted std of every parameter, several plans side by side.
 """
 
@@ -33,7 +33,6 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from . import criteria as C
 from .errors import InvalidInputError
 from .evaluation import evaluate, position_error_rms
 from .models import KinematicModel, PlanarModel
@@ -89,8 +88,7 @@ def plan_covariance(model: KinematicModel, plan: Plan | NDArray[np.float64]) -> 
     PlanError, NotIdentifiableError
         As :func:`optdesign.evaluate`.
     """
-    ev = evaluate(model, plan)  # the same checks and messages as everywhere else
-    return C.covariance(C.information_matrix(model.weighted_jacobian(ev.q)), model.param_names)
+    return evaluate(model, plan, where="plot").covariance  # the same checks and messages as everywhere else
 
 
 @dataclass(frozen=True)
@@ -275,8 +273,8 @@ def pose_polylines(model: KinematicModel, q: NDArray[np.float64]) -> NDArray[np.
     Parameters
     ----------
     model : KinematicModel
-        A :class:`PlanarModel`, or any model with a ``joint_positions(q) -> (m, k, 2|3)``
-        method (an optional hook of the protocol).
+        Any model with a ``joint_positions(q) -> (m, k, 2|3)`` method (an optional hook of
+        the protocol; planar and serial models have it).
     q : ndarray (m, n)
 
     Returns
@@ -285,10 +283,6 @@ def pose_polylines(model: KinematicModel, q: NDArray[np.float64]) -> NDArray[np.
         None when the model offers no silhouette.
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    if isinstance(model, PlanarModel):
-        theta = np.cumsum(q, axis=1)
-        seg = np.stack([model.link_lengths * np.cos(theta), model.link_lengths * np.sin(theta)], axis=-1)
-        return np.concatenate([np.zeros((q.shape[0], 1, 2)), np.cumsum(seg, axis=1)], axis=1)
     hook = getattr(model, "joint_positions", None)
     if callable(hook):
         pts = np.asarray(hook(q), dtype=float)
@@ -474,7 +468,7 @@ def plot_poses(model: KinematicModel, plans: Plan | Sequence[Plan], out: str | P
     plans_ = _plans(plans)
     labels_ = _labels(plans_, labels)
     for p in plans_:
-        evaluate(model, p)  # shape, limits, names: the usual messages
+        evaluate(model, p, where="plot")  # shape, limits, names: the usual messages
     k = len(plans_)
     lines = [pose_polylines(model, p.q) for p in plans_]
     view = "silhouettes" if all(ln is not None for ln in lines) else "measured_points"
@@ -498,7 +492,7 @@ def plot_poses(model: KinematicModel, plans: Plan | Sequence[Plan], out: str | P
             pts = model.measure(plan.q)
             ax.scatter(*pts[:, :dims].T, c=colours, s=18)
             title = (f"{_short(lab)}\n{plan.n_poses} measured points "
-                     f"(silhouettes: planar robots only)")
+                     f"(the model gives no joint positions)")
         names = list(model.meas_names[:dims]) if view == "measured_points" else ["x", "y", "z"][:dims]
         ax.set_xlabel(f"{names[0]} [m]")
         ax.set_ylabel(f"{names[1]} [m]")
@@ -538,7 +532,7 @@ def plot_std(model: KinematicModel, plans: Plan | Sequence[Plan], out: str | Pat
     path = _check_out(out)
     plans_ = _plans(plans)
     labels_ = _labels(plans_, labels)
-    evs = [evaluate(model, p) for p in plans_]
+    evs = [evaluate(model, p, where="plot") for p in plans_]
     kinds = np.array(model.param_kinds)
     groups = [(kind, unit, factor) for kind, unit, factor in
               (("length", "mm", 1e3), ("angle", "mdeg", np.degrees(1.0) * 1e3)) if np.any(kinds == kind)]

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -44,7 +43,7 @@ from .evaluation import evaluate, position_error_rms
 from .models import KinematicModel
 from .plan import Plan
 
-__all__ = ["SimulationResult", "simulate", "identify", "DEFAULT_DEVIATION_STD", "CHUNK_RUNS"]
+__all__ = ["SimulationResult", "simulate", "identify", "format_simulation", "DEFAULT_DEVIATION_STD", "CHUNK_RUNS"]
 
 #: Default std of the true parameter deviations per parameter kind, SI (1 mm, 0.1 deg).
 DEFAULT_DEVIATION_STD: dict[str, float] = {"length": 1e-3, "angle": math.radians(0.1)}
@@ -337,7 +336,7 @@ def simulate(model: KinematicModel, plan: Plan | NDArray[np.float64], runs: int 
     seed = check_int(seed, "seed", where, minimum=0)
     if n_jobs is not None:
         n_jobs = check_int(n_jobs, "n_jobs", where, minimum=1)
-    ev = evaluate(model, plan)  # checks limits, shape and identifiability
+    ev = evaluate(model, plan, where="simulate")  # checks limits, shape and identifiability
     q = ev.q
     dev = _deviation_vector(model, deviation_std)
 
@@ -349,10 +348,7 @@ def simulate(model: KinematicModel, plan: Plan | NDArray[np.float64], runs: int 
     else:
         wq = model.check_plan(workspace, "simulate (workspace)", tol=np.inf)
 
-    from .criteria import covariance, information_matrix
-
-    cov = covariance(information_matrix(model.weighted_jacobian(q)), model.param_names)
-    rho_pred = position_error_rms(model, cov, wq)
+    rho_pred = position_error_rms(model, ev.covariance, wq)
 
     sizes = [CHUNK_RUNS] * (runs // CHUNK_RUNS) + ([runs % CHUNK_RUNS] if runs % CHUNK_RUNS else [])
     seqs = chunk_root.spawn(len(sizes))
@@ -436,10 +432,3 @@ def format_simulation(res: SimulationResult, title: str | None = None) -> str:
     lines.append(f"  time: {res.elapsed_s:.2f} s on {res.n_jobs} process(es)")
     return "\n".join(lines)
 
-
-def stderr_progress(done: int, total: int) -> None:
-    """Progress line on stderr (used by the CLI when stderr is a terminal)."""
-    sys.stderr.write(f"\r  simulated {done}/{total} calibrations")
-    if done >= total:
-        sys.stderr.write("\n")
-    sys.stderr.flush()

@@ -70,3 +70,48 @@ def test_format_table_is_in_degrees_and_millimetres():
     assert "a [deg]" in lines[0] and "b [mm]" in lines[0]
     assert lines[1].split()[1:] == ["90.000", "250.000"]
     assert lines[2].split()[1:] == ["-180.000", "0.000"]
+
+
+def test_duplicate_joint_names_are_refused_in_csv_and_in_code(tmp_path) -> None:
+    from optdesign import Plan, PlanError, load_plan
+
+    with pytest.raises(PlanError, match="distinct; q1 appears"):
+        Plan([[0.0, 1.0]], ("q1", "q1"))
+    p = tmp_path / "dup.csv"
+    p.write_text("a,b,a\n0,1,2\n")
+    with pytest.raises(PlanError, match="distinct; a appears") as e:
+        load_plan(p)
+    assert "\n" not in str(e.value)
+
+
+def test_criterion_of_the_wrong_type_is_reported_as_given() -> None:
+    import optdesign
+
+    with pytest.raises(optdesign.InvalidInputError, match="Got None instead"):
+        optdesign.design("paper-2dof", criterion=None)  # type: ignore[arg-type]
+    assert optdesign.design("paper-2dof", criterion="a", method="pattern").criterion == "A"
+
+
+def test_check_for_is_the_one_check_of_evaluate_and_export(tmp_path) -> None:
+    # Renamed joints are refused with the same message by the library and by the CLI export.
+    import optdesign
+    from optdesign.cli import main
+
+    model = optdesign.load_example("paper-6dof")
+    plan = optdesign.load_plan("paper-6dof-eq10").replace(joint_names=tuple("abcdef"))
+    msg = "The plan's joint names ['a', 'b', 'c', 'd', 'e', 'f'] do not match the robot's"
+    for call in (lambda: plan.check_for(model), lambda: optdesign.evaluate(model, plan)):
+        with pytest.raises(PlanError, match=msg.replace("[", r"\[").replace("]", r"\]")):
+            call()
+    src = tmp_path / "renamed.csv"
+    plan.to_csv(src)
+    import io
+    import contextlib
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        code = main(["export", str(src), "--to", str(tmp_path / "out.yaml"), "--example", "paper-6dof"])
+    assert code == 2 and msg in err.getvalue() and not (tmp_path / "out.yaml").exists()
+    # the default names q1..qn and the robot's own names pass, and the poses come back unchanged
+    assert np.array_equal(optdesign.load_plan("paper-6dof-eq10").check_for(model),
+                          optdesign.load_plan("paper-6dof-eq10").q)

@@ -107,8 +107,7 @@ def run(ctx: Context) -> dict[str, Any]:
     cols: dict[str, Any] = {"proposed": _column(model, ev.std)}
     from ..evaluation import position_error_rms
 
-    cols["proposed"]["rms_max_mm"] = float(position_error_rms(model, C.covariance(
-        C.information_matrix(model.weighted_jacobian(plan.q))), ws).max()) * 1e3
+    cols["proposed"]["rms_max_mm"] = float(position_error_rms(model, ev.covariance, ws).max()) * 1e3
     info: dict[str, Any] = {}
     for kind, seed in (("regular", ctx.seed + 1), ("random", ctx.seed + 2)):
         ctx.log(f"  table1: {draws} {kind} draws (seed {seed})")
@@ -207,7 +206,7 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
         "(`position_error_rms`) is the RMS, shown in the last row (for regular/random: the mean over draws "
         "of the map's maximum over the workspace sample).",
         "",
-        f"Median std over the draws (the mean is pulled up by nearly singular draws):",
+        "Median std over the draws (the mean is pulled up by nearly singular draws):",
         "",
         md_table(["joint", "regular dq", "regular dL", "random dq", "random dL"], med),
         "",

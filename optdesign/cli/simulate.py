@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 
-from ._common import add_json_argument, add_robot_arguments, print_json, robot_from_args
+from ._common import (add_json_argument, add_plan_argument, add_robot_arguments, print_json,
+                      robot_from_args)
 
 HELP = ("simulate calibrations with a plan: empirical vs predicted std of every parameter "
         "(mm, mdeg) and the position error after calibration")
@@ -16,8 +16,7 @@ optdesign simulate ROBOT.toml --plan plan.csv --runs 200 --jobs 1 --json"""
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_robot_arguments(p)
-    p.add_argument("--plan", required=True, metavar="PLAN",
-                   help="plan file (.csv or .json, radians) or a shipped plan name")
+    add_plan_argument(p)
     p.add_argument("--runs", type=int, default=1000, metavar="N", help="simulated calibrations (default 1000)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     p.add_argument("--jobs", type=int, default=None, metavar="J",
@@ -32,15 +31,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .._progress import Progress
     from ..plan import load_plan
-    from ..simulate import format_simulation, simulate, stderr_progress
+    from ..simulate import format_simulation, simulate
 
     model = robot_from_args(args)
     plan = load_plan(args.plan)
     dev = {"length": args.dev_length_mm * 1e-3, "angle": math.radians(args.dev_angle_deg)}
-    progress = stderr_progress if sys.stderr.isatty() else None
-    res = simulate(model, plan, runs=args.runs, seed=args.seed, n_jobs=args.jobs, deviation_std=dev,
-                   workspace=args.workspace, progress=progress)
+    # The shared bar: drawn on a terminal only, silenced by OPTDESIGN_NO_PROGRESS, erased when done.
+    with Progress(args.runs, "simulated calibrations") as bar:
+        res = simulate(model, plan, runs=args.runs, seed=args.seed, n_jobs=args.jobs,
+                       deviation_std=dev, workspace=args.workspace,
+                       progress=lambda done, _total: bar.update(done - bar.n))
     if args.json:
         print_json(res.to_dict())
     else:
