@@ -425,26 +425,48 @@ def _box_max(jac: Callable[[Array], Array], lower: Array, upper: Array, T: Array
 
     ``T = L^-T`` gives the D-sensitivity d(q, w), ``T = M^-1 S`` the A-sensitivity g(q, w).
     Gradients from central differences of the Jacobian. Returns (poses, values).
+
+    All starts are searched together as one separable problem ``max sum_j s(q_j)``
+    (its local maxima are tuples of local maxima of s): one batched Jacobian call per
+    iteration instead of one per start, which is most of the cost on spatial arms
+    (a call of 13 poses costs about as much as one of 100). A start whose pose is
+    still improving when the joint search stops is finished on its own.
     """
     from scipy.optimize import minimize
 
-    bnds = list(zip(lower, upper))
+    q0 = np.atleast_2d(np.asarray(q0, dtype=float))
+    m, n = q0.shape
+    lo = np.tile(lower, m)
+    hi = np.tile(upper, m)
+
+    def each(x: Array) -> tuple[Array, Array]:
+        B, dB = _fd_blocks(jac, x.reshape(-1, n), lower, upper)
+        BT = B @ T                                              # (m, r, p)
+        vals = np.einsum("krq,krq->k", BT, BT)
+        grad = 2.0 * np.einsum("krq,kjrq->kj", BT, dB @ T)
+        return vals, grad
 
     def fun(x: Array) -> tuple[float, Array]:
-        B, dB = _fd_blocks(jac, x[None, :], lower, upper)
-        BT = B[0] @ T
-        val = float(np.sum(BT * BT))
-        grad = 2.0 * np.einsum("rq,jrq->j", BT, dB[0] @ T)
-        return -val, -grad
+        vals, grad = each(x)
+        return -float(vals.sum()), -grad.ravel()
 
-    qs, vals = [], []
-    for x0 in q0:
-        res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bnds,
-                       options={"maxiter": maxiter})
-        x = np.clip(res.x, lower, upper)
-        qs.append(x)
-        vals.append(-fun(x)[0])
-    return np.array(qs), np.array(vals)
+    res = minimize(fun, q0.ravel(), jac=True, method="L-BFGS-B", bounds=list(zip(lo, hi)),
+                   options={"maxiter": maxiter * 2, "ftol": 1e-13, "gtol": 1e-7})
+    x = np.clip(res.x, lo, hi).reshape(m, n)
+    vals, grad = each(x.ravel())
+    # Projected gradient per start: the joint stop (ftol on the sum) may leave one start
+    # short of its maximum; finish those one by one (rare).
+    pg = np.where(((x <= lower) & (grad < 0)) | ((x >= upper) & (grad > 0)), 0.0, grad)
+    bad = np.flatnonzero(np.max(np.abs(pg), axis=1) > 1e-5 * np.maximum(1.0, vals))
+    for j in bad:
+        rj = minimize(lambda y: (lambda v, g: (-float(v[0]), -g[0]))(*each(y)), x[j], jac=True,
+                      method="L-BFGS-B", bounds=list(zip(lower, upper)),
+                      options={"maxiter": maxiter})
+        xj = np.clip(rj.x, lower, upper)
+        vj = each(xj)[0][0]
+        if vj > vals[j]:
+            x[j], vals[j] = xj, vj
+    return x, vals
 
 
 def _polish(jac: Callable[[Array], Array], lower: Array, upper: Array, q0: Array, crit: str,
