@@ -186,19 +186,29 @@ def _newton_barrier(B: Array, w0: Array, criterion: str, scales: Array, tol: flo
         Li = _chol_inv(M)
         if Li is None:  # only for degenerate blocks: a barrier iterate has w > 0
             break
+        # The Hessian as one (a, p^2) x (p^2, a) product: ||B_i M^-1 B_j^T||_F^2 =
+        # trace(M^-1 A_i M^-1 A_j) = <L^-1 A_i L^-T, L^-1 A_j L^-T>_F, four times faster
+        # than forming the (a r, a r) matrix of all B_i M^-1 B_j^T and reducing it.
         X = Bf @ Li.T
-        K = (X @ X.T).reshape(a, r, a, r)                     # B_i M^-1 B_j^T
+        X3 = X.reshape(a, r, p)
         if criterion == "D":
             sens = np.einsum("ij,ij->i", X, X).reshape(a, r).sum(axis=1)
             grad = -sens
-            H = (K * K).sum(axis=(1, 3))
+            Cv = np.matmul(X3.transpose(0, 2, 1), X3).reshape(a, p * p)   # L^-1 A_i L^-T
+            H = Cv @ Cv.T
             ref = float(p)
         else:
-            Y = Bf @ ((Li.T @ Li) * scales[None, :])           # rows of B M^-1 S
+            Minv = Li.T @ Li
+            Y = Bf @ (Minv * scales[None, :])                 # rows of B M^-1 S
             sens = fscale * np.einsum("ij,ij->i", Y, Y).reshape(a, r).sum(axis=1)
             grad = -sens
-            T = (Y @ Y.T).reshape(a, r, a, r)                 # B_i W B_j^T
-            H = 2.0 * fscale * (K * T).sum(axis=(1, 3))
+            # <B_i M^-1 B_j^T, B_i W B_j^T>_F = trace(A_i M^-1 A_j W) = sum_kl (A_i M^-1)_kl (W A_j)_kl.
+            B3 = B
+            Pv = np.matmul(B3.transpose(0, 2, 1), B3 @ Minv).reshape(a, p * p)        # A_i M^-1
+            Wm = Minv @ (scales[:, None] ** 2 * Minv)
+            Qv = np.matmul((B3 @ Wm).transpose(0, 2, 1), B3).reshape(a, p * p)        # W A_j
+            H = 2.0 * fscale * (Pv @ Qv.T)
+            H = 0.5 * (H + H.T)
             ref = float(sens @ w)                             # = f(w)
         gF = grad - mu / w
         Kmat = H + np.diag(mu / w ** 2)
@@ -438,11 +448,22 @@ def _small_logdet(S: Array) -> tuple[NDArray[np.bool_], Array]:
         det = S[..., 0, 0]
     elif r == 2:
         det = S[..., 0, 0] * S[..., 1, 1] - S[..., 0, 1] * S[..., 1, 0]
+    elif r == 3:
+        # Closed form: LAPACK's batched slogdet costs ~0.5 us per 3 x 3 matrix, this ~20 ns.
+        det = _det3(S)
     else:
         sgn, ld = np.linalg.slogdet(S)
         return sgn > 0, ld
     ok = det > 0
     return ok, np.log(np.where(ok, det, 1.0))
+
+
+def _det3(S: Array) -> Array:
+    """Determinants of a stack of 3 x 3 matrices (cofactor expansion along the first row)."""
+    a, b, c = S[..., 0, 0], S[..., 0, 1], S[..., 0, 2]
+    d, e, f = S[..., 1, 0], S[..., 1, 1], S[..., 1, 2]
+    g, h, i = S[..., 2, 0], S[..., 2, 1], S[..., 2, 2]
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def _small_trace_solve(A: Array, T: Array) -> tuple[NDArray[np.bool_], Array]:
@@ -552,7 +573,7 @@ def greedy(blocks: Array, k: int, criterion: str, scales: Array, ridge: float,
         F = Bp @ Minv
         Q = np.einsum("iap,ibp->iab", F, Bp)
         if criterion == "D":
-            score = np.linalg.slogdet(Ir + Q)[1]
+            score = _small_logdet(Ir + Q)[1]         # I + Q is positive definite
         else:
             W = Minv @ (scales[:, None] ** 2 * Minv)
             T = np.einsum("iap,ibp->iab", Bp @ W, Bp)
@@ -603,7 +624,7 @@ def _addition_gain(blocks: Array, Minv: Array, criterion: str, scales: Array) ->
     F = blocks @ Minv
     Q = np.einsum("iap,ibp->iab", F, blocks) + np.eye(r)
     if criterion == "D":
-        return np.linalg.slogdet(Q)[1]
+        return _small_logdet(Q)[1]
     W = Minv @ (scales[:, None] ** 2 * Minv)
     T = np.einsum("iap,ibp->iab", blocks @ W, blocks)
     return np.trace(np.linalg.solve(Q, T), axis1=-2, axis2=-1)
