@@ -311,7 +311,9 @@ def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol:
         top_s = np.argsort(-s)[: active_max]
         active = np.unique(np.concatenate([top_w, np.setdiff1d(top_s, top_w)[: active_max - top_w.size]]))
     iters = 0
-    mu0 = 0.1 / max(active.size, 1)
+    # A warm start (the previous box round's optimum plus new columns) is near the central
+    # path already: start the barrier lower, as column generation rounds do.
+    mu0 = (1e-3 if w0 is not None else 0.1) / max(active.size, 1)
     wa = w[active] if w0 is not None and w[active].sum() > 0 else np.full(active.size, 1.0 / active.size)
     val, smax, gap = np.nan, np.inf, np.inf
     w_full = np.zeros(N)
