@@ -28,7 +28,7 @@ OPTIONS: dict[str, Any] = {
     "candidates": ("grid", "vertices", "random"),
     "starts": 8,
     "polish": True,
-    "box_rounds": 3,
+    "box_rounds": 6,
     "box_starts": 8,
     "tol": 1e-7,
     "max_iter": 2000,
@@ -65,7 +65,7 @@ class CandidateMethod(Method):
         """Design ``problem.poses`` poses (default :func:`default_poses`).
 
         Options: ``n_candidates`` (2000), ``candidates`` (kinds: "grid", "vertices",
-        "random"), ``starts`` (8), ``polish`` (True), ``box_rounds`` (3),
+        "random"), ``starts`` (8), ``polish`` (True), ``box_rounds`` (6),
         ``box_starts`` (8), ``tol`` (1e-7, the KW gap of the relaxation), ``max_iter``, ``max_swaps``, ``pool_size``.
         """
         from ..candidates import make_candidates
