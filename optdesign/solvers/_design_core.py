@@ -517,6 +517,10 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
         # Removing j first: phi_A(M - A_j) = phi_A(M) + trace((I - Q_j)^-1 T_j).
         rem_gain = np.einsum("jab,jba->j", P_rem, Td)
     out = np.empty((k, cand.size))
+    if criterion == "D" and r <= 3:
+        fast = _swap_scores_d_small(blocks, Bd, Minv, cand, rem_ok, ld_rem)
+        if fast is not None:
+            return fast
     step = max(1, 400000 // (k * r * r * 4))
     for s in range(0, cand.size, step):
         idx = cand[s:s + step]
@@ -548,6 +552,58 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
         ok, dec = _small_trace_solve(Qn, Tn)
         delta = rem_gain[:, None] - dec
         out[:, s:s + step] = np.where(ok & rem_ok[:, None], delta, np.inf)
+    return out
+
+
+def _swap_scores_d_small(blocks: Array, Bd: Array, Minv: Array, cand: NDArray[np.int64],
+                         rem_ok: NDArray[np.bool_], ld_rem: Array) -> Array | None:
+    """The D swap scores of :func:`swap_scores` for r <= 3, entry by entry (None: fall back).
+
+    With ``I - Q_j = C_j C_j^T`` and ``Bt_j = C_j^-1 B_j``, the Schur term is
+    ``R (I - Q_j)^-1 R^T = Rt Rt^T`` with ``Rt = B_i M^-1 Bt_j^T``: one (c r, p) x (p, k r)
+    product, then the r(r+1)/2 distinct entries of each r x r matrix and its determinant
+    as whole-array arithmetic over all (j, i) pairs -- no batched tiny matmuls or LAPACK
+    calls, ~5 times faster than the general path on 3-row blocks.
+    """
+    k, r, p = Bd.shape
+    Ir = np.eye(r)
+    Fd = Bd @ Minv
+    Cm = Ir - np.einsum("jap,jbp->jab", Fd, Bd)
+    Cm = np.where(rem_ok[:, None, None], Cm, Ir)
+    try:
+        Ch = np.linalg.cholesky(Cm)
+    except np.linalg.LinAlgError:
+        return None
+    Bt = np.linalg.solve(Ch, Bd)                                # (k, r, p)
+    BtT = np.ascontiguousarray(Bt.transpose(1, 2, 0))           # (r, p, k)
+    out = np.empty((k, cand.size))
+    step = max(1, 2_000_000 // (k * r * r))
+    for s in range(0, cand.size, step):
+        idx = cand[s:s + step]
+        c = idx.size
+        Bc = blocks[idx]
+        Fc = Bc @ Minv
+        Qc = np.einsum("iap,ibp->iab", Fc, Bc)                 # (c, r, r)
+        # Rt[a, b] = (rows a of B_i M^-1) . (rows b of Bt_j): (r, r, c, k), each slice contiguous.
+        Rt = np.matmul(np.ascontiguousarray(Fc.transpose(1, 0, 2))[:, None], BtT[None])
+        S = {}
+        for a in range(r):
+            for d in range(a, r):
+                acc = Rt[a, 0] * Rt[d, 0]
+                for b in range(1, r):
+                    acc += Rt[a, b] * Rt[d, b]
+                acc += Qc[:, a, d][:, None] + (1.0 if a == d else 0.0)
+                S[a, d] = acc                                   # (c, k)
+        if r == 1:
+            det = S[0, 0]
+        elif r == 2:
+            det = S[0, 0] * S[1, 1] - S[0, 1] ** 2
+        else:
+            det = (S[0, 0] * (S[1, 1] * S[2, 2] - S[1, 2] ** 2)
+                   - S[0, 1] * (S[0, 1] * S[2, 2] - S[1, 2] * S[0, 2])
+                   + S[0, 2] * (S[0, 1] * S[1, 2] - S[1, 1] * S[0, 2]))
+        ok = (det > 0).T & rem_ok[:, None]
+        out[:, s:s + step] = np.where(ok, np.log(np.where(ok, det.T, 1.0)) + ld_rem[:, None], -np.inf)
     return out
 
 

@@ -1,0 +1,68 @@
+"""The fast kernels of the designers against brute force (swap scores, box search, 3x3 dets)."""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+import pytest
+
+core = importlib.import_module("optdesign.solvers._design_core")
+sel = importlib.import_module("optdesign.select")
+
+
+@pytest.mark.parametrize("r", [1, 2, 3])
+def test_d_swap_scores_equal_brute_force_log_det_changes(r: int) -> None:
+    rng = np.random.default_rng(r)
+    p, N, k = 9, 120, 12
+    B = rng.standard_normal((N, r, p))
+    B[5] = B[0]                      # a duplicate of a design point: swaps to near-singular M
+    d = np.array([0] + list(rng.choice(np.arange(6, N), k - 1, replace=False)))
+    M = np.einsum("kap,kaq->pq", B[d], B[d])
+    scores = core.swap_scores(B, d, np.linalg.inv(M), "D", np.ones(p))
+    ld0 = np.linalg.slogdet(M)[1]
+    for j in range(k):
+        for i in range(N):
+            sg, ld = np.linalg.slogdet(M - B[d[j]].T @ B[d[j]] + B[i].T @ B[i])
+            if sg > 0 and ld - ld0 > -20:
+                assert scores[j, i] == pytest.approx(ld - ld0, abs=1e-9)
+            elif sg <= 0:
+                assert scores[j, i] < -20
+
+
+def test_det3_and_small_logdet_match_numpy() -> None:
+    rng = np.random.default_rng(0)
+    S = rng.standard_normal((50, 3, 3))
+    S = S @ np.swapaxes(S, 1, 2) + 0.1 * np.eye(3)
+    assert np.allclose(core._det3(S), np.linalg.det(S), rtol=1e-12)
+    ok, ld = core._small_logdet(S)
+    assert ok.all() and np.allclose(ld, np.linalg.slogdet(S)[1], rtol=1e-12)
+
+
+def test_joint_box_search_returns_stationary_local_maxima() -> None:
+    # A toy "Jacobian": block rows are trigonometric in q, so the sensitivity is smooth and
+    # has several local maxima in the box.
+    rng = np.random.default_rng(3)
+    n, r, p = 3, 2, 4
+    W = rng.standard_normal((r, p, n))
+
+    def jac(q: np.ndarray) -> np.ndarray:
+        return np.sin(np.einsum("rpn,mn->mrp", W, q)) + 0.3
+
+    lo, hi = -np.ones(n) * 2, np.ones(n) * 2
+    T = np.eye(p)
+    q0 = rng.uniform(lo, hi, size=(6, n))
+    q, v = sel._box_max(jac, lo, hi, T, q0)
+
+    def s(x: np.ndarray) -> float:
+        return float(np.sum(jac(x[None])[0] ** 2))
+
+    for j in range(q0.shape[0]):
+        assert v[j] == pytest.approx(s(q[j]), rel=1e-12)
+        assert v[j] >= s(q0[j]) - 1e-12
+        # No feasible coordinate step of 1e-4 improves s by more than second order.
+        for i in range(n):
+            for h in (1e-4, -1e-4):
+                x = q[j].copy()
+                x[i] = np.clip(x[i] + h, lo[i], hi[i])
+                assert s(x) <= v[j] + 1e-6
