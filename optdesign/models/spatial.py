@@ -474,43 +474,37 @@ class SerialModel(KinematicModel):
             out[s:s + chunk] = self._jacobian_chunk(q[s:s + chunk])
         return out
 
-    def _jacobian_chunk(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        m = q.shape[0]
-        cols = list(q.T)
+    def _jacobian_schedule(self) -> tuple[list[tuple[Any, ...]], NDArray[np.float64], NDArray[np.bool_]]:
+        """The pose-independent part of :meth:`_jacobian_chunk`, computed once per model.
+
+        Steps ``("joint", C, op)`` (apply the accumulated constant C, then the joint op) and
+        ``("flush", idx, A, O)`` (map the pending parameter axes A (3, k) and origins O
+        (4, k), given relative to the current frame, to the world); the final constant C;
+        which parameters are rotations. Building these per call (small stacks, ``np.r_``)
+        was about half the cost of a Jacobian of a few poses.
+        """
+        cached = self.__dict__.get("_jac_schedule")
+        if cached is not None:
+            return cached
         nc = self._n_chain_params
-        # One pass. Only the top 3 rows of the batched frame T (m, 3, 4) are kept; T changes
-        # only at joint ops, constant ops accumulate into C, and the frame after each
-        # parameterised op is T @ C. Right-multiplying by a constant is one (3m, 4) @ (4, 4)
-        # product, much faster than a batched matmul of 4x4 blocks.
-        T: NDArray[np.float64] | None = None
+        steps: list[tuple[Any, ...]] = []
         C = np.eye(4)
-        axes = np.zeros((nc, 3, m))
-        origins = np.zeros((nc, 3, m))
         is_rot = np.zeros(nc, dtype=bool)
-        # Parameterised ops seen since T last changed: (param, axis and origin relative to T).
         pending: list[tuple[int, NDArray[np.float64], NDArray[np.float64]]] = []
 
         def flush() -> None:
-            # All pending frames share T: map them to the world in two 2-D matmuls.
             if not pending:
                 return
-            idx = [k for k, _, _ in pending]
+            idx = np.array([k for k, _, _ in pending])
             A = np.stack([a for _, a, _ in pending], axis=1)                   # (3, k)
             O = np.stack([np.r_[o, 1.0] for _, _, o in pending], axis=1)       # (4, k)
-            if T is None:
-                axes[idx] = A.T[:, :, None]
-                origins[idx] = O[:3].T[:, :, None]
-            else:
-                T2 = T.reshape(-1, 4)
-                axes[idx] = np.transpose((T2[:, :3] @ A).reshape(m, 3, -1), (2, 1, 0))
-                origins[idx] = np.transpose((T2 @ O).reshape(m, 3, -1), (2, 1, 0))
+            steps.append(("flush", idx, A, O))
             pending.clear()
 
         for op in self.ops:
             if op.varies:
                 flush()
-                T = _rmul(np.broadcast_to(C[:3], (m, 3, 4)) if T is None else _rmul(T, C), op,
-                          op.offset + cols[op.joint])
+                steps.append(("joint", C, op))
                 C = np.eye(4)
                 if op.param >= 0:
                     pending.append((op.param, op.axis, np.zeros(3)))
@@ -521,6 +515,37 @@ class SerialModel(KinematicModel):
             if op.param >= 0:
                 is_rot[op.param] = op.kind == "rot"
         flush()
+        out = (steps, C, is_rot)
+        object.__setattr__(self, "_jac_schedule", out)
+        return out
+
+    def _jacobian_chunk(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        m = q.shape[0]
+        cols = list(q.T)
+        nc = self._n_chain_params
+        # One pass. Only the top 3 rows of the batched frame T (m, 3, 4) are kept; T changes
+        # only at joint ops, constant ops accumulate into C, and the frame after each
+        # parameterised op is T @ C. Right-multiplying by a constant is one (3m, 4) @ (4, 4)
+        # product, much faster than a batched matmul of 4x4 blocks. All pose-independent
+        # work is in the cached schedule.
+        steps, C, is_rot = self._jacobian_schedule()
+        T: NDArray[np.float64] | None = None
+        axes = np.zeros((nc, 3, m))
+        origins = np.zeros((nc, 3, m))
+        for step in steps:
+            if step[0] == "joint":
+                _, Cj, op = step
+                T = _rmul(np.broadcast_to(Cj[:3], (m, 3, 4)) if T is None else _rmul(T, Cj), op,
+                          op.offset + cols[op.joint])
+                continue
+            _, idx, A, O = step
+            if T is None:
+                axes[idx] = A.T[:, :, None]
+                origins[idx] = O[:3].T[:, :, None]
+            else:
+                T2 = T.reshape(-1, 4)
+                axes[idx] = np.transpose((T2[:, :3] @ A).reshape(m, 3, -1), (2, 1, 0))
+                origins[idx] = np.transpose((T2 @ O).reshape(m, 3, -1), (2, 1, 0))
         Tend = np.broadcast_to(C[:3], (m, 3, 4)) if T is None else _rmul(T, C)
         rot = np.flatnonzero(is_rot)
         a_r = axes[rot]
