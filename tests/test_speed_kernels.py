@@ -66,3 +66,38 @@ def test_joint_box_search_returns_stationary_local_maxima() -> None:
                 x = q[j].copy()
                 x[i] = np.clip(x[i] + h, lo[i], hi[i])
                 assert s(x) <= v[j] + 1e-6
+
+
+@pytest.mark.parametrize("r", [1, 2, 3, 4])
+def test_small_trace_solve_matches_linear_algebra(r: int) -> None:
+    rng = np.random.default_rng(10 + r)
+    X = rng.standard_normal((40, r, r))
+    A = X @ np.swapaxes(X, 1, 2) + 0.05 * np.eye(r)
+    A[:5] -= 3.0 * np.eye(r)                                 # some not positive definite
+    T = rng.standard_normal((40, r, r))
+    ok, tr = core._small_trace_solve(A, T)
+    pd = np.linalg.eigvalsh(A)[:, 0] > 0
+    assert np.array_equal(ok, pd)
+    ref = np.trace(np.linalg.solve(A[pd], T[pd]), axis1=-2, axis2=-1)
+    assert np.allclose(tr[pd], ref, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("r", [2, 3])
+def test_a_swap_scores_equal_brute_force_a_value_changes(r: int) -> None:
+    rng = np.random.default_rng(20 + r)
+    p, N, k = 8, 60, 10
+    B = rng.standard_normal((N, r, p))
+    sc = rng.uniform(0.5, 2.0, p)
+    d = rng.choice(N, k, replace=False)
+    M = np.einsum("kap,kaq->pq", B[d], B[d])
+    scores = core.swap_scores(B, d, np.linalg.inv(M), "A", sc)
+
+    def aval(X: np.ndarray) -> float:
+        return float(np.trace(np.diag(sc) @ np.linalg.inv(X) @ np.diag(sc)))
+
+    a0 = aval(M)
+    for j in range(k):
+        for i in range(N):
+            Mn = M - B[d[j]].T @ B[d[j]] + B[i].T @ B[i]
+            if np.linalg.eigvalsh(Mn)[0] > 1e-8 * np.linalg.eigvalsh(M)[-1]:
+                assert scores[j, i] == pytest.approx(aval(Mn) - a0, rel=1e-6, abs=1e-9 * a0)

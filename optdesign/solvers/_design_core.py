@@ -469,7 +469,8 @@ def _det3(S: Array) -> Array:
 
 
 def _small_trace_solve(A: Array, T: Array) -> tuple[NDArray[np.bool_], Array]:
-    """(A positive definite, ``trace(A^-1 T)``) for stacks of small matrices; closed form for r <= 2."""
+    """(A positive definite, ``trace(A^-1 T)``) for stacks of small symmetric matrices A;
+    closed form for r <= 3."""
     r = A.shape[-1]
     if r == 1:
         det = A[..., 0, 0]
@@ -481,6 +482,30 @@ def _small_trace_solve(A: Array, T: Array) -> tuple[NDArray[np.bool_], Array]:
         adj_t = (A[..., 1, 1] * T[..., 0, 0] - A[..., 0, 1] * T[..., 1, 0]
                  - A[..., 1, 0] * T[..., 0, 1] + A[..., 0, 0] * T[..., 1, 1])
         return ok, adj_t / np.where(ok, det, 1.0)
+    if r == 3:
+        # Closed form for symmetric A (every caller's A is I + Q + R P R^T): its LDL^T
+        # factors (as stable as a Cholesky solve; the adjugate loses digits when A has large
+        # and small eigenvalues) and trace(A^-1 T) = sum_i (L^-1 T L^-T)_ii / D_i, instead of
+        # batched LAPACK eigvalsh + solve (~4 s of an A-exchange on a UR5 with 20 poses).
+        d1 = A[..., 0, 0]
+        ok = d1 > 0
+        d1s = np.where(ok, d1, 1.0)
+        l21, l31 = A[..., 1, 0] / d1s, A[..., 2, 0] / d1s
+        d2 = A[..., 1, 1] - A[..., 1, 0] * l21
+        ok &= d2 > 0
+        d2s = np.where(ok, d2, 1.0)
+        l32 = (A[..., 2, 1] - A[..., 2, 0] * l21) / d2s
+        d3 = A[..., 2, 2] - A[..., 2, 0] * l31 - l32 * l32 * d2
+        ok &= d3 > 0
+        d3s = np.where(ok, d3, 1.0)
+        m21, m32 = -l21, -l32
+        m31 = l21 * l32 - l31                                   # L^-1 = [[1,0,0],[m21,1,0],[m31,m32,1]]
+        t01, t02, t12 = T[..., 0, 1] + T[..., 1, 0], T[..., 0, 2] + T[..., 2, 0], T[..., 1, 2] + T[..., 2, 1]
+        y0 = T[..., 0, 0]
+        y1 = m21 * m21 * T[..., 0, 0] + m21 * t01 + T[..., 1, 1]
+        y2 = (m31 * m31 * T[..., 0, 0] + m32 * m32 * T[..., 1, 1] + T[..., 2, 2]
+              + m31 * m32 * t01 + m31 * t02 + m32 * t12)
+        return ok, y0 / d1s + y1 / d2s + y2 / d3s
     ok = np.linalg.eigvalsh(A)[..., 0] > 0
     X = np.linalg.solve(np.where(ok[..., None, None], A, np.eye(r)), T)
     return ok, np.trace(X, axis1=-2, axis2=-1)
@@ -635,7 +660,7 @@ def greedy(blocks: Array, k: int, criterion: str, scales: Array, ridge: float,
         else:
             W = Minv @ (scales[:, None] ** 2 * Minv)
             T = np.einsum("iap,ibp->iab", Bp @ W, Bp)
-            score = np.trace(np.linalg.solve(Ir + Q, T), axis1=-2, axis2=-1)
+            score = _small_trace_solve(Ir + Q, T)[1]     # I + Q is positive definite
         score = np.where(taken[pool], -np.inf, score)
         best = int(pool[int(np.argmax(score))])
         chosen.append(best)
@@ -685,7 +710,7 @@ def _addition_gain(blocks: Array, Minv: Array, criterion: str, scales: Array) ->
         return _small_logdet(Q)[1]
     W = Minv @ (scales[:, None] ** 2 * Minv)
     T = np.einsum("iap,ibp->iab", blocks @ W, blocks)
-    return np.trace(np.linalg.solve(Q, T), axis1=-2, axis2=-1)
+    return _small_trace_solve(Q, T)[1]
 
 
 def _exchange_one(blocks: Array, design: NDArray[np.int64], criterion: str, scales: Array,
