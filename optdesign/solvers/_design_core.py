@@ -186,19 +186,29 @@ def _newton_barrier(B: Array, w0: Array, criterion: str, scales: Array, tol: flo
         Li = _chol_inv(M)
         if Li is None:  # only for degenerate blocks: a barrier iterate has w > 0
             break
+        # The Hessian as one (a, p^2) x (p^2, a) product: ||B_i M^-1 B_j^T||_F^2 =
+        # trace(M^-1 A_i M^-1 A_j) = <L^-1 A_i L^-T, L^-1 A_j L^-T>_F, four times faster
+        # than forming the (a r, a r) matrix of all B_i M^-1 B_j^T and reducing it.
         X = Bf @ Li.T
-        K = (X @ X.T).reshape(a, r, a, r)                     # B_i M^-1 B_j^T
+        X3 = X.reshape(a, r, p)
         if criterion == "D":
             sens = np.einsum("ij,ij->i", X, X).reshape(a, r).sum(axis=1)
             grad = -sens
-            H = (K * K).sum(axis=(1, 3))
+            Cv = np.matmul(X3.transpose(0, 2, 1), X3).reshape(a, p * p)   # L^-1 A_i L^-T
+            H = Cv @ Cv.T
             ref = float(p)
         else:
-            Y = Bf @ ((Li.T @ Li) * scales[None, :])           # rows of B M^-1 S
+            Minv = Li.T @ Li
+            Y = Bf @ (Minv * scales[None, :])                 # rows of B M^-1 S
             sens = fscale * np.einsum("ij,ij->i", Y, Y).reshape(a, r).sum(axis=1)
             grad = -sens
-            T = (Y @ Y.T).reshape(a, r, a, r)                 # B_i W B_j^T
-            H = 2.0 * fscale * (K * T).sum(axis=(1, 3))
+            # <B_i M^-1 B_j^T, B_i W B_j^T>_F = trace(A_i M^-1 A_j W) = sum_kl (A_i M^-1)_kl (W A_j)_kl.
+            B3 = B
+            Pv = np.matmul(B3.transpose(0, 2, 1), B3 @ Minv).reshape(a, p * p)        # A_i M^-1
+            Wm = Minv @ (scales[:, None] ** 2 * Minv)
+            Qv = np.matmul((B3 @ Wm).transpose(0, 2, 1), B3).reshape(a, p * p)        # W A_j
+            H = 2.0 * fscale * (Pv @ Qv.T)
+            H = 0.5 * (H + H.T)
             ref = float(sens @ w)                             # = f(w)
         gF = grad - mu / w
         Kmat = H + np.diag(mu / w ** 2)
@@ -301,7 +311,9 @@ def relax(blocks: Array, criterion: str = "D", scales: Array | None = None, tol:
         top_s = np.argsort(-s)[: active_max]
         active = np.unique(np.concatenate([top_w, np.setdiff1d(top_s, top_w)[: active_max - top_w.size]]))
     iters = 0
-    mu0 = 0.1 / max(active.size, 1)
+    # A warm start (the previous box round's optimum plus new columns) is near the central
+    # path already: start the barrier lower, as column generation rounds do.
+    mu0 = (1e-3 if w0 is not None else 0.1) / max(active.size, 1)
     wa = w[active] if w0 is not None and w[active].sum() > 0 else np.full(active.size, 1.0 / active.size)
     val, smax, gap = np.nan, np.inf, np.inf
     w_full = np.zeros(N)
@@ -438,6 +450,9 @@ def _small_logdet(S: Array) -> tuple[NDArray[np.bool_], Array]:
         det = S[..., 0, 0]
     elif r == 2:
         det = S[..., 0, 0] * S[..., 1, 1] - S[..., 0, 1] * S[..., 1, 0]
+    elif r == 3:
+        # Closed form: LAPACK's batched slogdet costs ~0.5 us per 3 x 3 matrix, this ~20 ns.
+        det = _det3(S)
     else:
         sgn, ld = np.linalg.slogdet(S)
         return sgn > 0, ld
@@ -445,8 +460,17 @@ def _small_logdet(S: Array) -> tuple[NDArray[np.bool_], Array]:
     return ok, np.log(np.where(ok, det, 1.0))
 
 
+def _det3(S: Array) -> Array:
+    """Determinants of a stack of 3 x 3 matrices (cofactor expansion along the first row)."""
+    a, b, c = S[..., 0, 0], S[..., 0, 1], S[..., 0, 2]
+    d, e, f = S[..., 1, 0], S[..., 1, 1], S[..., 1, 2]
+    g, h, i = S[..., 2, 0], S[..., 2, 1], S[..., 2, 2]
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
 def _small_trace_solve(A: Array, T: Array) -> tuple[NDArray[np.bool_], Array]:
-    """(A positive definite, ``trace(A^-1 T)``) for stacks of small matrices; closed form for r <= 2."""
+    """(A positive definite, ``trace(A^-1 T)``) for stacks of small symmetric matrices A;
+    closed form for r <= 3."""
     r = A.shape[-1]
     if r == 1:
         det = A[..., 0, 0]
@@ -458,6 +482,30 @@ def _small_trace_solve(A: Array, T: Array) -> tuple[NDArray[np.bool_], Array]:
         adj_t = (A[..., 1, 1] * T[..., 0, 0] - A[..., 0, 1] * T[..., 1, 0]
                  - A[..., 1, 0] * T[..., 0, 1] + A[..., 0, 0] * T[..., 1, 1])
         return ok, adj_t / np.where(ok, det, 1.0)
+    if r == 3:
+        # Closed form for symmetric A (every caller's A is I + Q + R P R^T): its LDL^T
+        # factors (as stable as a Cholesky solve; the adjugate loses digits when A has large
+        # and small eigenvalues) and trace(A^-1 T) = sum_i (L^-1 T L^-T)_ii / D_i, instead of
+        # batched LAPACK eigvalsh + solve (~4 s of an A-exchange on a UR5 with 20 poses).
+        d1 = A[..., 0, 0]
+        ok = d1 > 0
+        d1s = np.where(ok, d1, 1.0)
+        l21, l31 = A[..., 1, 0] / d1s, A[..., 2, 0] / d1s
+        d2 = A[..., 1, 1] - A[..., 1, 0] * l21
+        ok &= d2 > 0
+        d2s = np.where(ok, d2, 1.0)
+        l32 = (A[..., 2, 1] - A[..., 2, 0] * l21) / d2s
+        d3 = A[..., 2, 2] - A[..., 2, 0] * l31 - l32 * l32 * d2
+        ok &= d3 > 0
+        d3s = np.where(ok, d3, 1.0)
+        m21, m32 = -l21, -l32
+        m31 = l21 * l32 - l31                                   # L^-1 = [[1,0,0],[m21,1,0],[m31,m32,1]]
+        t01, t02, t12 = T[..., 0, 1] + T[..., 1, 0], T[..., 0, 2] + T[..., 2, 0], T[..., 1, 2] + T[..., 2, 1]
+        y0 = T[..., 0, 0]
+        y1 = m21 * m21 * T[..., 0, 0] + m21 * t01 + T[..., 1, 1]
+        y2 = (m31 * m31 * T[..., 0, 0] + m32 * m32 * T[..., 1, 1] + T[..., 2, 2]
+              + m31 * m32 * t01 + m31 * t02 + m32 * t12)
+        return ok, y0 / d1s + y1 / d2s + y2 / d3s
     ok = np.linalg.eigvalsh(A)[..., 0] > 0
     X = np.linalg.solve(np.where(ok[..., None, None], A, np.eye(r)), T)
     return ok, np.trace(X, axis1=-2, axis2=-1)
@@ -494,6 +542,10 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
         # Removing j first: phi_A(M - A_j) = phi_A(M) + trace((I - Q_j)^-1 T_j).
         rem_gain = np.einsum("jab,jba->j", P_rem, Td)
     out = np.empty((k, cand.size))
+    if criterion == "D" and r <= 3:
+        fast = _swap_scores_d_small(blocks, Bd, Minv, cand, rem_ok, ld_rem)
+        if fast is not None:
+            return fast
     step = max(1, 400000 // (k * r * r * 4))
     for s in range(0, cand.size, step):
         idx = cand[s:s + step]
@@ -528,6 +580,58 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
     return out
 
 
+def _swap_scores_d_small(blocks: Array, Bd: Array, Minv: Array, cand: NDArray[np.int64],
+                         rem_ok: NDArray[np.bool_], ld_rem: Array) -> Array | None:
+    """The D swap scores of :func:`swap_scores` for r <= 3, entry by entry (None: fall back).
+
+    With ``I - Q_j = C_j C_j^T`` and ``Bt_j = C_j^-1 B_j``, the Schur term is
+    ``R (I - Q_j)^-1 R^T = Rt Rt^T`` with ``Rt = B_i M^-1 Bt_j^T``: one (c r, p) x (p, k r)
+    product, then the r(r+1)/2 distinct entries of each r x r matrix and its determinant
+    as whole-array arithmetic over all (j, i) pairs -- no batched tiny matmuls or LAPACK
+    calls, ~5 times faster than the general path on 3-row blocks.
+    """
+    k, r, p = Bd.shape
+    Ir = np.eye(r)
+    Fd = Bd @ Minv
+    Cm = Ir - np.einsum("jap,jbp->jab", Fd, Bd)
+    Cm = np.where(rem_ok[:, None, None], Cm, Ir)
+    try:
+        Ch = np.linalg.cholesky(Cm)
+    except np.linalg.LinAlgError:
+        return None
+    Bt = np.linalg.solve(Ch, Bd)                                # (k, r, p)
+    BtT = np.ascontiguousarray(Bt.transpose(1, 2, 0))           # (r, p, k)
+    out = np.empty((k, cand.size))
+    step = max(1, 2_000_000 // (k * r * r))
+    for s in range(0, cand.size, step):
+        idx = cand[s:s + step]
+        c = idx.size
+        Bc = blocks[idx]
+        Fc = Bc @ Minv
+        Qc = np.einsum("iap,ibp->iab", Fc, Bc)                 # (c, r, r)
+        # Rt[a, b] = (rows a of B_i M^-1) . (rows b of Bt_j): (r, r, c, k), each slice contiguous.
+        Rt = np.matmul(np.ascontiguousarray(Fc.transpose(1, 0, 2))[:, None], BtT[None])
+        S = {}
+        for a in range(r):
+            for d in range(a, r):
+                acc = Rt[a, 0] * Rt[d, 0]
+                for b in range(1, r):
+                    acc += Rt[a, b] * Rt[d, b]
+                acc += Qc[:, a, d][:, None] + (1.0 if a == d else 0.0)
+                S[a, d] = acc                                   # (c, k)
+        if r == 1:
+            det = S[0, 0]
+        elif r == 2:
+            det = S[0, 0] * S[1, 1] - S[0, 1] ** 2
+        else:
+            det = (S[0, 0] * (S[1, 1] * S[2, 2] - S[1, 2] ** 2)
+                   - S[0, 1] * (S[0, 1] * S[2, 2] - S[1, 2] * S[0, 2])
+                   + S[0, 2] * (S[0, 1] * S[1, 2] - S[1, 1] * S[0, 2]))
+        ok = (det > 0).T & rem_ok[:, None]
+        out[:, s:s + step] = np.where(ok, np.log(np.where(ok, det.T, 1.0)) + ld_rem[:, None], -np.inf)
+    return out
+
+
 def greedy(blocks: Array, k: int, criterion: str, scales: Array, ridge: float,
            start: NDArray[np.int64] | None = None, pool: NDArray[np.int64] | None = None
            ) -> NDArray[np.int64]:
@@ -552,11 +656,11 @@ def greedy(blocks: Array, k: int, criterion: str, scales: Array, ridge: float,
         F = Bp @ Minv
         Q = np.einsum("iap,ibp->iab", F, Bp)
         if criterion == "D":
-            score = np.linalg.slogdet(Ir + Q)[1]
+            score = _small_logdet(Ir + Q)[1]         # I + Q is positive definite
         else:
             W = Minv @ (scales[:, None] ** 2 * Minv)
             T = np.einsum("iap,ibp->iab", Bp @ W, Bp)
-            score = np.trace(np.linalg.solve(Ir + Q, T), axis1=-2, axis2=-1)
+            score = _small_trace_solve(Ir + Q, T)[1]     # I + Q is positive definite
         score = np.where(taken[pool], -np.inf, score)
         best = int(pool[int(np.argmax(score))])
         chosen.append(best)
@@ -603,10 +707,10 @@ def _addition_gain(blocks: Array, Minv: Array, criterion: str, scales: Array) ->
     F = blocks @ Minv
     Q = np.einsum("iap,ibp->iab", F, blocks) + np.eye(r)
     if criterion == "D":
-        return np.linalg.slogdet(Q)[1]
+        return _small_logdet(Q)[1]
     W = Minv @ (scales[:, None] ** 2 * Minv)
     T = np.einsum("iap,ibp->iab", blocks @ W, blocks)
-    return np.trace(np.linalg.solve(Q, T), axis1=-2, axis2=-1)
+    return _small_trace_solve(Q, T)[1]
 
 
 def _exchange_one(blocks: Array, design: NDArray[np.int64], criterion: str, scales: Array,
