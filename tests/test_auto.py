@@ -135,3 +135,21 @@ def test_seed_at_bound_wins_unpolished(tight: PlanarModel, monkeypatch: pytest.M
     res = optdesign.design(tight, poses=12, method="auto", seed=0)
     assert res.status == "optimal" and res.info["winner"] == {"method": "exchange"}
     np.testing.assert_array_equal(res.plan.q, best.plan.q)
+
+
+def test_auto_always_certifies_the_asked_criterion_on_a_spatial_arm() -> None:
+    # No closed-form bound for a spatial arm: auto must run a candidate method for the asked
+    # criterion even past its time budget, or the result could not state its efficiency.
+    from optdesign.models.dh import dh_model
+    from optdesign.models.identifiability import identifiable_model
+
+    arm = identifiable_model(dh_model([0.0, 0.4, 0.3], [np.pi / 2, 0.0, 0.0], [0.3, 0.0, 0.0],
+                                      noise_std_m=1e-4, name="arm3"))
+    for crit in ("D", "A"):
+        res = optdesign.design(arm, poses=8, method="auto", criterion=crit, seed=0, time_budget=1e-6)
+        ev = res.evaluation
+        assert res.bounds is not None and "relax" in res.bounds.source
+        eff = ev.d_efficiency if crit == "D" else ev.a_efficiency
+        assert eff is not None and 0.5 < eff <= 1.0 + 1e-9
+        # the bound holds against the plan it certifies
+        assert ev.log_det <= res.bounds.log_det_max + 1e-9 and ev.a_value >= res.bounds.a_min * (1 - 1e-9)

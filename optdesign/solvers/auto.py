@@ -271,7 +271,10 @@ class AutoMethod(Method):
                             "skipped": "the bound is already reached"}
                 continue
             elapsed = time.perf_counter() - t_start
-            if i > 0 and budget is not None and elapsed > 0.5 * float(budget):
+            # The budget never skips the last chance of a certificate: without a bound for the
+            # asked criterion the result could not say how far it is from the best plan.
+            uncertified = bounds is None and crit == criterion
+            if i > 0 and budget is not None and elapsed > 0.5 * float(budget) and not uncertified:
                 sub[key] = {"seconds": 0.0, "error": None, "status": None,
                             "skipped": f"time budget ({elapsed:.2f} s of {float(budget):g} s used)"}
                 continue
