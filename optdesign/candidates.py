@@ -141,7 +141,6 @@ def box_poses(lower: Array, upper: Array, n_candidates: int = 2000,
     for kd in kinds:
         check_choice(kd, "kinds", "box_poses", KINDS)
     lo, hi = _box(lower, upper)
-    n = lo.size
     gen = np.random.default_rng(seed)
     share = max(1, n_candidates // len(kinds))
     parts, labels = [], []

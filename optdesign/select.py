@@ -352,7 +352,6 @@ def _batched(jac_fn: Callable[[Array], Array], lower: Array, upper: Array,
     ``jac_fn`` is called on one pose (n,) and on two different poses (2, n): it is
     taken as batched only if the second call returns the two single-pose results.
     """
-    n = lower.size
     q0 = lower + 0.37 * (upper - lower)
     q1 = lower + 0.71 * (upper - lower)
 

@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._validation import check_choice, check_int, readonly
-from ..criteria import eq4_residual, information_matrix, log_det
+from ..criteria import eq4_residual, log_det
 from ..errors import InvalidInputError
 from ..models import KinematicModel, PlanarModel
 from ..plan import Plan

@@ -39,10 +39,7 @@ caller's units by the public functions in :mod:`optdesign.select`.
 
 from __future__ import annotations
 
-import functools
-from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -605,7 +602,6 @@ def _swap_scores_d_small(blocks: Array, Bd: Array, Minv: Array, cand: NDArray[np
     step = max(1, 2_000_000 // (k * r * r))
     for s in range(0, cand.size, step):
         idx = cand[s:s + step]
-        c = idx.size
         Bc = blocks[idx]
         Fc = Bc @ Minv
         Qc = np.einsum("iap,ibp->iab", Fc, Bc)                 # (c, r, r)
