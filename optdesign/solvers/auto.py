@@ -330,9 +330,14 @@ class AutoMethod(Method):
         new_info = dict(res.info)
         new_info.pop("runs", None)    # already under sub_methods.nlp
         new_info["winner"] = info_w
-        src = info_w["method"] if info_w["method"] != "nlp" else f"nlp<-{info_w['seed']}"
+        if info_w["method"] != "nlp":
+            src, said = info_w["method"], f"the {info_w['method']} plan"
+        else:
+            seed = info_w.get("seed") or ""
+            src = f"nlp<-{seed}" if seed else "nlp"
+            said = f"IPOPT polish of the {seed} seed" if seed else "IPOPT polish"
         plan = None if res.plan is None else res.plan.replace(source=f"auto:{src}")
         return replace(res, plan=plan, info=new_info, solve_time_s=time.perf_counter() - t_start,
-                       message=f"{res.message} Winner: {src}.")
+                       message=f"{res.message} Best plan: {said}.")
 
 
