@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from .. import criteria as C
-from ..errors import InvalidInputError, NotIdentifiableError
+from ..errors import NotIdentifiableError
 from ..plan import Plan
 from ..result import CONVERGED, OPTIMAL, USER_LIMIT, Result
 from . import Method, Problem
@@ -73,11 +73,7 @@ class CandidateMethod(Method):
         from ..select import continuous_design
 
         model = problem.model
-        unknown = sorted(set(problem.options) - set(OPTIONS))
-        if unknown:
-            raise InvalidInputError(f"Unknown option(s) {', '.join(unknown)} for method {self.name!r}; "
-                                    f"allowed: {', '.join(OPTIONS)}.")
-        opt = {**OPTIONS, **problem.options}
+        opt = problem.merged_options(OPTIONS, self.name)
         p, r = model.n_params, model.n_meas
         k = default_poses(p, r) if problem.poses is None else int(problem.poses)
         if k * r < p:

@@ -196,12 +196,7 @@ class AutoMethod(Method):
     def solve(self, problem: Problem) -> Result:
         t_start = time.perf_counter()
         model, criterion, seed = problem.model, problem.criterion, problem.seed
-        unknown = sorted(set(problem.options) - set(_DEFAULTS))
-        if unknown:
-            raise InvalidInputError(f"Unknown option(s) {', '.join(unknown)} for method 'auto'; "
-                                    f"allowed: {', '.join(sorted(_DEFAULTS))}.")
-        opts = dict(_DEFAULTS)
-        opts.update(problem.options)
+        opts = problem.merged_options(_DEFAULTS, 'auto')
         methods = opts["methods"]
         if isinstance(methods, str) or not all(isinstance(x, str) for x in methods):
             raise InvalidInputError(f"The 'methods' parameter of the auto method must be a tuple of "

@@ -641,12 +641,7 @@ class NLPMethod(Method):
     def solve(self, problem: Problem) -> Result:
         t_start = time.perf_counter()
         model, criterion = problem.model, problem.criterion
-        unknown = sorted(set(problem.options) - set(_DEFAULTS))
-        if unknown:
-            raise InvalidInputError(f"Unknown option(s) {', '.join(unknown)} for method 'nlp'; "
-                                    f"allowed: {', '.join(sorted(_DEFAULTS))}.")
-        opts = dict(_DEFAULTS)
-        opts.update(problem.options)
+        opts = problem.merged_options(_DEFAULTS, 'nlp')
         _check_options(opts)
         seed_methods = tuple(opts["seed_methods"] or ())
         info: dict[str, Any] = {"sub_methods": {}}
