@@ -63,18 +63,19 @@ def _value(model: PlanarModel, q: np.ndarray, criterion: str) -> float:
 
 
 @pytest.mark.parametrize("criterion", ["D", "A"])
-def test_order_cross_criterion_and_relax_skipped(tight: PlanarModel, criterion: str,
+def test_order_cross_criterion_and_candidate_sets(tight: PlanarModel, criterion: str,
                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     calls = Calls()
     monkeypatch.setattr(A, "call_method", calls)
     res = optdesign.design(tight, poses=12, method="auto", criterion=criterion, seed=0,
                            time_budget=None)
     names = [(n, c) for n, c, _ in calls.log]
-    # For A, the D design comes first; the relaxation is not solved a second time.
-    assert names == ([("exchange", "D")] if criterion == "A" else []) + [("exchange", criterion)]
-    assert "relaxation bound already known" in res.info["sub_methods"]["relax"]["skipped"]
-    # Under Rule 2, the candidate method is asked for vertex candidates.
-    assert all(o.get("candidates") == ("vertices",) for _, _, o in calls.log)
+    # For A, the D design comes first. Under Rule 2 the exchange works on the limit vertices and
+    # the relaxation then runs on the full candidate set, which the vertices can miss.
+    assert names == ([("exchange", "D")] if criterion == "A" else []) + [("exchange", criterion),
+                                                                          ("relax", criterion)]
+    assert all(o.get("candidates") == ("vertices",) for n, _, o in calls.log if n == "exchange")
+    assert [o for n, _, o in calls.log if n == "relax"] == [{"polish": False, "starts": 4}]
     # The result is at least as good as every plan handed out, and NLP-polished.
     assert all(_value(tight, res.plan.q, criterion) >= _value(tight, q, criterion) for q in calls.plans)
     assert res.info["winner"]["method"] == "nlp"
@@ -88,7 +89,7 @@ def test_options_rejected_by_a_method_fall_back_to_its_defaults(tight: PlanarMod
     res = optdesign.design(tight, poses=12, method="auto", seed=0, time_budget=None)
     assert [(n, o) for n, _, o in calls.log] == [
         ("exchange", {"candidates": ("vertices",), "starts": 2}), ("exchange", {}),
-        ("relax", {"candidates": ("vertices",), "starts": 2}), ("relax", {})]
+        ("relax", {"polish": False, "starts": 4}), ("relax", {})]
     assert res.info["sub_methods"]["relax"]["status"] == "converged"
 
 

@@ -109,3 +109,37 @@ def test_exchange_is_deterministic_for_a_seed() -> None:
     a = core.exchange(blocks, 6, "D", scales, starts=4, rng=np.random.default_rng(5))
     b = core.exchange(blocks, 6, "D", scales, starts=4, rng=np.random.default_rng(5))
     assert np.array_equal(a.indices, b.indices) and a.start_values == b.start_values
+
+
+@pytest.mark.parametrize("crit", ["D", "A"])
+def test_exchange_moves_when_every_removal_alone_is_singular(crit: str) -> None:
+    # k = 2 blocks of 2 rows for p = 3: removing either block leaves rank 2, so the rank-r
+    # formulas (remove, then add) cannot score a swap; exchange must still reach the optimum.
+    # This case once raised LinAlgError (a closed-form det of 1e-17 passed for regular).
+    from optdesign import criteria as C
+
+    rng = np.random.default_rng(171)
+    B = rng.normal(size=(9, 2, 3)) * rng.uniform(0.1, 3.0, size=(9, 1, 1))
+    sc = rng.uniform(0.5, 2.0, size=3)
+    val = (lambda M: C.log_det(M)) if crit == "D" else (lambda M: C.a_value(M, sc))
+    sign = 1.0 if crit == "D" else -1.0
+    best = max(sign * val(C.information_matrix(B[list(s)])) for s in itertools.combinations(range(9), 2))
+    for start in itertools.combinations(range(9), 2):
+        d = np.array(start)
+        M = C.information_matrix(B[d])
+        if not np.isfinite(C.log_det(M)):
+            continue
+        scores = core.swap_scores(B, d, np.linalg.inv(M), crit, sc, np.arange(9))
+        for j in range(2):                       # direct scores equal the brute-force change
+            for i in range(9):
+                if i in d:
+                    continue
+                dd = d.copy()
+                dd[j] = i
+                Mn = C.information_matrix(B[dd])
+                want = val(Mn) - val(M)
+                if np.isfinite(want):
+                    assert scores[j, i] == pytest.approx(want, rel=1e-8, abs=1e-10)
+        break
+    out = core.exchange(B, 2, crit, sc, starts=4, rng=np.random.default_rng(0))
+    assert sign * out.value == pytest.approx(best, rel=1e-9)

@@ -531,6 +531,10 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
     Fd = Bd @ Minv                                             # B_j M^-1
     Qd = np.einsum("jap,jbp->jab", Fd, Bd)                     # (k, r, r)
     rem_ok, ld_rem = _small_logdet(np.eye(r) - Qd)
+    # I - Q_j has eigenvalues in [0, 1]; a removal that leaves M numerically singular (e.g. a
+    # block of a minimal design, Q_j = I up to rounding) is excluded like an exactly singular one,
+    # whose closed-form determinant can come out as a tiny positive number and break the inverse.
+    rem_ok &= ld_rem > np.log(1e-10)
     P_rem = np.linalg.inv(np.where(rem_ok[:, None, None], np.eye(r) - Qd, np.eye(r)))
     if criterion == "A":
         W = Minv @ (scales[:, None] ** 2 * Minv)
@@ -542,7 +546,7 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
     if criterion == "D" and r <= 3:
         fast = _swap_scores_d_small(blocks, Bd, Minv, cand, rem_ok, ld_rem)
         if fast is not None:
-            return fast
+            return _direct_swap_scores(fast, blocks, design, Minv, criterion, scales, cand, rem_ok)
     step = max(1, 400000 // (k * r * r * 4))
     for s in range(0, cand.size, step):
         idx = cand[s:s + step]
@@ -574,6 +578,39 @@ def swap_scores(blocks: Array, design: NDArray[np.int64], Minv: Array, criterion
         ok, dec = _small_trace_solve(Qn, Tn)
         delta = rem_gain[:, None] - dec
         out[:, s:s + step] = np.where(ok & rem_ok[:, None], delta, np.inf)
+    return _direct_swap_scores(out, blocks, design, Minv, criterion, scales, cand, rem_ok)
+
+
+def _direct_swap_scores(out: Array, blocks: Array, design: NDArray[np.int64], Minv: Array,
+                        criterion: str, scales: Array, cand: NDArray[np.int64],
+                        rem_ok: NDArray[np.bool_]) -> Array:
+    """Scores of the swaps whose removal alone would leave M singular, evaluated directly.
+
+    The rank-r formulas remove j before adding i, so they cannot score a swap through a
+    singular intermediate; when every block of a design is needed for full rank (k r = p,
+    or rank-deficient blocks) no swap could be scored and exchange stood still at its start.
+    Such rows are rare and small, so ``M - A_j + A_i`` is factored for each candidate.
+    """
+    bad = np.flatnonzero(~rem_ok)
+    if bad.size == 0:
+        return out
+    M = np.linalg.inv(Minv)
+    Bc = blocks[cand]
+    Ac = np.einsum("iap,iaq->ipq", Bc, Bc)
+    base = criterion_value(M, criterion, scales)
+    for j in bad:
+        Bj = blocks[design[j]]
+        Ms = (M - Bj.T @ Bj)[None] + Ac
+        sgn, ld = np.linalg.slogdet(Ms)
+        okj = sgn > 0
+        if criterion == "D":
+            out[j] = np.where(okj, ld - base, -np.inf)
+            continue
+        vals = np.full(cand.size, np.inf)
+        if okj.any():
+            inv = np.linalg.inv(Ms[okj])
+            vals[okj] = np.einsum("i,kii->k", scales ** 2, inv) - base
+        out[j] = vals
     return out
 
 

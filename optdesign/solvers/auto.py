@@ -42,8 +42,8 @@ from ..result import CONVERGED, OPTIMAL, Result
 from . import Method, Problem
 from ._common import (call_method, default_pose_count, model_bounds, reaches_bound,
                       tightest_bounds)
-from .nlp import (RunRecord, Start, check_pose_count, method_seeds, pattern_seeds, polish,
-                  result_from_runs)
+from .nlp import (RunRecord, Start, check_pose_count, get_engine, method_seeds, pattern_seeds,
+                  polish, result_from_runs)
 
 __all__ = ["AutoMethod", "wide_joint_variants", "default_sub_options", "narrow_joints"]
 
@@ -98,8 +98,6 @@ def wide_joint_variants(model: KinematicModel, seeds: list[tuple[str, np.ndarray
     lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
     wide = hi - lo >= np.pi
     if seeds and wide.any():
-        from .nlp import get_engine
-
         wide &= ~get_engine(model, seeds[0][1].shape[0], criterion).free_joints
     if not wide.any() or per_seed <= 0:
         return []
@@ -127,15 +125,17 @@ def default_sub_options(name: str, model: KinematicModel, free: np.ndarray | Non
     Under Rule 2 (some joint range narrower than pi) the optimum puts the narrow
     joints at their limits, so candidates at the limit vertices are the ones that
     matter, and the NLP polish supplies the continuous values of the wide joints:
-    a vertex candidate set with two exchange starts finds the paper robot's
-    tightened-limit optimum in a fraction of the time of the methods' defaults.
+    exchange over a vertex candidate set with two starts finds the paper robot's
+    tightened-limit optimum in a fraction of the time of the methods' defaults. The
+    relaxation then runs on the full candidate set (grid, vertices, random), which the
+    vertex set misses on the tightest ladder cases (x0.3, D: 0.969 -> 0.980).
     Otherwise the method's defaults apply, less its own continuous polish (auto's NLP
     polishes the plan anyway) and with four exchange starts: on a UR5 with 20 poses
     that is 3.8 s instead of 7.1 s, at the same or better efficiency.
     """
     if name not in ("exchange", "relax"):
         return {}
-    if narrow_joints(model, free).any():
+    if narrow_joints(model, free).any() and name == "exchange":
         return {"candidates": ("vertices",), "starts": 2}
     return {"polish": False, "starts": 4}
 
@@ -184,8 +184,6 @@ class AutoMethod(Method):
         user = opts.get(f"{name}_options")
         if user is not None:
             return call_method(name, model, m, criterion, seed, user)
-        from .nlp import get_engine
-
         mine = default_sub_options(name, model, get_engine(model, m, criterion).free_joints)
         res, secs, err = call_method(name, model, m, criterion, seed, mine)
         if res is None and mine and err is not None and err.startswith("InvalidInputError"):
@@ -234,6 +232,7 @@ class AutoMethod(Method):
             # D-optimal plans are good A seeds (and D designs are the cheaper, sturdier search).
             calls.insert(0, (calls[0][0], "D"))
         rng = np.random.default_rng(seed)
+        narrow = bool(narrow_joints(model, get_engine(model, m, criterion).free_joints).any())
         deadline = None if opts["max_time"] is None else t_start + float(opts["max_time"])
         budget = opts["time_budget"]
         runs: list[RunRecord] = []
@@ -273,7 +272,7 @@ class AutoMethod(Method):
                 sub[key] = {"seconds": 0.0, "error": None, "status": None,
                             "skipped": f"time budget ({elapsed:.2f} s of {float(budget):g} s used)"}
                 continue
-            if name == "relax" and relaxed_by is not None:
+            if name == "relax" and relaxed_by is not None and not narrow:
                 # A candidate method already solved the relaxation and gave its bound: running
                 # the relaxation again would cost as much for a rounded plan we already have.
                 sub[key] = {"seconds": 0.0, "error": None, "status": None,
@@ -302,10 +301,7 @@ class AutoMethod(Method):
                 # Without narrow joints the NLP landscape is benign (on the paper robot every
                 # random start reaches the optimum), so a couple of random starts are cheap
                 # insurance against a candidate set too coarse for the robot.
-                from .nlp import get_engine
-
-                free = get_engine(model, m, criterion).free_joints
-                n_starts = 0 if narrow_joints(model, free).any() else _EXTRA_STARTS
+                n_starts = 0 if narrow else _EXTRA_STARTS
         if not done and (n_starts or not runs):
             polish_batch([], [Start(model.random_poses(m, rng), f"random[{i}]", "cold")
                               for i in range(max(1, int(n_starts)))])
