@@ -47,3 +47,12 @@ def rng():
 def random_planar(rng: np.random.Generator, n: int, sigma: float = 1e-4) -> PlanarModel:
     lengths = rng.uniform(0.2, 1.5, n)
     return PlanarModel(lengths, np.full(n, -PI), np.full(n, PI), sigma, name=f"rand{n}")
+
+
+# Property tests explore the same examples on every run (in CI as here): a failure found once
+# is found again, and a green suite stays green. Run with HYPOTHESIS_PROFILE=explore to search anew.
+from hypothesis import settings as _hyp_settings  # noqa: E402
+
+_hyp_settings.register_profile("repeatable", derandomize=True)
+_hyp_settings.register_profile("explore", derandomize=False)
+_hyp_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
