@@ -26,13 +26,7 @@ def best_of(fn, repeat: int = 3) -> float:
     return min(ts)
 
 
-def fd_jacobian(model, q, h=1e-6):
-    J = np.empty((q.shape[0], model.n_meas, model.n_params))
-    for k in range(model.n_params):
-        e = np.zeros(model.n_params)
-        e[k] = h
-        J[:, :, k] = (model.measure(q, e) - model.measure(q, -e)) / (2 * h)
-    return J
+from optdesign.models import finite_difference_jacobian as fd_jacobian  # noqa: E402
 
 
 def main(n: int = 100_000) -> None:

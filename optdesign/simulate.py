@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 from ._validation import check_int, readonly
 from .errors import InvalidInputError
 from .evaluation import evaluate, position_error_rms
-from .models import KinematicModel
+from .models import KinematicModel, finite_difference_jacobian
 from .plan import Plan
 
 __all__ = ["SimulationResult", "simulate", "identify", "format_simulation", "DEFAULT_DEVIATION_STD", "CHUNK_RUNS"]
@@ -171,15 +171,7 @@ def _fd_jacobian(model: KinematicModel, q: NDArray[np.float64], x: NDArray[np.fl
     One pair of ``measure`` calls per parameter, each vectorised over the poses;
     the protocol's ``jacobian`` cannot serve here, it holds at the nominal robot only.
     """
-    p = x.size
-    h = _FD_STEP
-    cols = np.empty((q.shape[0] * w.size, p))
-    for i in range(p):
-        e = np.zeros(p)
-        e[i] = h
-        d = model.measure(q, x + e) - model.measure(q, x - e)
-        cols[:, i] = (d * w).reshape(-1) / (2 * h)
-    return cols
+    return (finite_difference_jacobian(model, q, x, _FD_STEP) * w[None, :, None]).reshape(-1, x.size)
 
 
 def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float64],

@@ -21,13 +21,7 @@ MIXED = dict(a=[0.1, 0.35, 0.05, 0.0, 0.02], alpha=[0.3, 0.0, -1.2, 1.5707963, 0
              lower=[-2.0, -2.0, 0.0, -3.0, -3.0], upper=[2.0, 2.0, 0.4, 3.0, 3.0])
 
 
-def fd_jacobian(model, q, h=1e-6):
-    J = np.zeros((q.shape[0], model.n_meas, model.n_params))
-    for k in range(model.n_params):
-        e = np.zeros(model.n_params)
-        e[k] = h
-        J[:, :, k] = (model.measure(q, e) - model.measure(q, -e)) / (2 * h)
-    return J
+from optdesign.models import finite_difference_jacobian as fd_jacobian  # noqa: E402
 
 
 def rel_err(A, B):

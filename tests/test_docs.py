@@ -7,7 +7,6 @@ earlier command wrote, with the wrong robot, fails here as it would for a reader
 
 from __future__ import annotations
 
-import re
 import shlex
 from pathlib import Path
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from optdesign import PlanarModel, RobotFileError
+from optdesign.models import finite_difference_jacobian
 from conftest import random_planar
 
 
@@ -15,12 +16,7 @@ def test_jacobian_matches_central_finite_differences(rng, n):
     q = model.random_poses(7, rng)
     J = model.jacobian(q)
     assert J.shape == (7, 2, 2 * n)
-    h = 1e-6
-    fd = np.empty_like(J)
-    for j in range(2 * n):
-        e = np.zeros(2 * n)
-        e[j] = h
-        fd[:, :, j] = (model.measure(q, e) - model.measure(q, -e)) / (2 * h)
+    fd = finite_difference_jacobian(model, q)
     rel = np.abs(J - fd).max() / np.abs(J).max()
     assert rel <= 1e-6
 

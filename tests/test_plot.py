@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from optdesign import InvalidInputError, KinematicModel, Plan, load_example, load_plan
+from optdesign.models import finite_difference_jacobian
 from optdesign.plot import (accuracy_map, joint_space_rho, plot_accuracy_map, plot_poses, plot_std,
                             pose_polylines)
 
@@ -19,15 +20,10 @@ SIGMA = 1e-4  # noise of the shipped paper robots, metres
 
 def rho_by_finite_differences(model: KinematicModel, plan_q: np.ndarray, q: np.ndarray) -> np.ndarray:
     """rho(q) from scratch: Jacobians by central differences of measure(), C = (sum J^T J / s^2)^-1."""
-    p, h = model.n_params, 1e-7
+    h = 1e-7
 
     def jac(qq: np.ndarray) -> np.ndarray:
-        cols = []
-        for i in range(p):
-            e = np.zeros(p)
-            e[i] = h
-            cols.append((model.measure(qq, e) - model.measure(qq, -e)) / (2 * h))
-        return np.stack(cols, axis=-1)  # (m, r, p)
+        return finite_difference_jacobian(model, qq, h=h)  # (m, r, p)
 
     J = jac(plan_q) / SIGMA
     cov = np.linalg.inv(np.einsum("kri,krj->ij", J, J))

@@ -38,13 +38,7 @@ ARM = """<?xml version="1.0"?>
 </robot>"""
 
 
-def fd_jacobian(model, q, h=1e-6):
-    J = np.zeros((q.shape[0], model.n_meas, model.n_params))
-    for k in range(model.n_params):
-        e = np.zeros(model.n_params)
-        e[k] = h
-        J[:, :, k] = (model.measure(q, e) - model.measure(q, -e)) / (2 * h)
-    return J
+from optdesign.models import finite_difference_jacobian as fd_jacobian  # noqa: E402
 
 
 def test_parse_chain_order_types_and_limits():

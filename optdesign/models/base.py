@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from ..errors import PlanError
 
-__all__ = ["KinematicModel", "LIMIT_TOL", "check_limits"]
+__all__ = ["KinematicModel", "LIMIT_TOL", "check_limits", "finite_difference_jacobian"]
 
 #: Tolerance (radians or metres) when checking that a pose is inside the joint limits.
 LIMIT_TOL = 1e-9
@@ -46,6 +46,24 @@ def check_limits(lower: Any, upper: Any, joint_names: tuple[str, ...], joint_typ
         raise RobotFileError(f"{where}: lower joint limit above upper for joint {joint_names[j]} "
                              f"({f(lo[j]):.6g} {unit} > {f(hi[j]):.6g} {unit}).")
     return lo, hi
+
+
+def finite_difference_jacobian(model: "KinematicModel", q: Any, params: Any = None,
+                               h: float = 1e-6) -> NDArray[np.float64]:
+    """Jacobian (m, r, p) of ``model.measure(q, params)`` w.r.t. the parameters by central differences.
+
+    One pair of ``measure`` calls per parameter, each vectorised over the poses. Unlike
+    :meth:`KinematicModel.jacobian` it holds at any ``params`` (identification needs it away
+    from the nominal robot), and it is the independent check of every analytic Jacobian.
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    x = np.zeros(model.n_params) if params is None else np.asarray(params, dtype=float)
+    J = np.empty((q.shape[0], model.n_meas, model.n_params))
+    for k in range(model.n_params):
+        e = np.zeros(model.n_params)
+        e[k] = h
+        J[:, :, k] = (model.measure(q, x + e) - model.measure(q, x - e)) / (2 * h)
+    return J
 
 
 class KinematicModel(ABC):
