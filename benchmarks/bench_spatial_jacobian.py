@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from optdesign.models import finite_difference_jacobian as fd_jacobian
 from optdesign.robots import load_example
 
 
@@ -26,7 +27,6 @@ def best_of(fn, repeat: int = 3) -> float:
     return min(ts)
 
 
-from optdesign.models import finite_difference_jacobian as fd_jacobian  # noqa: E402
 
 
 def main(n: int = 100_000) -> None:
