@@ -138,6 +138,8 @@ def _model(convention: str, a: Any, alpha: Any, d: Any, theta_offset: Any | None
     where = f"robot {name!r}"
     n = np.asarray(a, dtype=float).size
     theta = np.zeros(n) if theta_offset is None else theta_offset
+    lower = np.full(n, -math.pi) if lower is None else lower
+    upper = np.full(n, math.pi) if upper is None else upper
     cb, types = _build_chain(convention, a, alpha, d, theta, joint_types, dbeta_joints, base,
                              base_params, where)
     names = tuple(joint_names) if joint_names else tuple(f"q{i + 1}" for i in range(n))
@@ -185,10 +187,7 @@ def dh_model(a: Sequence[float], alpha: Sequence[float], d: Sequence[float],
     >>> m.n_params, m.n_meas
     (17, 3)
     """
-    n = len(a)
-    lo = np.full(n, -math.pi) if lower is None else lower
-    hi = np.full(n, math.pi) if upper is None else upper
-    return _model("standard", a, alpha, d, theta_offset, joint_types, lo, hi, measurement=measurement,
+    return _model("standard", a, alpha, d, theta_offset, joint_types, lower, upper, measurement=measurement,
                   markers=markers, tool=tool, base=base, base_params=base_params,
                   tool_params=tool_params, noise_std_m=noise_std_m, noise_std_rad=noise_std_rad,
                   dbeta_joints=(), name=name, joint_names=joint_names, angle_scale_m=angle_scale_m,
@@ -208,10 +207,7 @@ def mdh_model(a: Sequence[float], alpha: Sequence[float], d: Sequence[float],
     ``dbeta_joints`` (1-based) get Hayati's ``dbeta_i`` instead of ``dd_i`` (see the
     module docstring). Other parameters as :func:`dh_model`.
     """
-    n = len(a)
-    lo = np.full(n, -math.pi) if lower is None else lower
-    hi = np.full(n, math.pi) if upper is None else upper
-    return _model("modified", a, alpha, d, theta_offset, joint_types, lo, hi, measurement=measurement,
+    return _model("modified", a, alpha, d, theta_offset, joint_types, lower, upper, measurement=measurement,
                   markers=markers, tool=tool, base=base, base_params=base_params,
                   tool_params=tool_params, noise_std_m=noise_std_m, noise_std_rad=noise_std_rad,
                   dbeta_joints=dbeta_joints, name=name, joint_names=joint_names,
