@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import criteria as C
+from .._lbfgsb import lbfgsb
 from ..criteria import Criterion
 from ..errors import InvalidInputError
 from .relax import information
@@ -141,8 +142,6 @@ def box_max(jac: Callable[[Array], Array], lower: Array, upper: Array, T: Array,
     still improving when the joint search stops is finished on its own. ``periodic``
     (n,) marks joints searched without limits and wrapped back into the box.
     """
-    from scipy.optimize import minimize
-
     box_lo, box_hi = lower, upper
     lower, upper = search_limits(lower, upper, periodic)
     q0 = np.atleast_2d(np.asarray(q0, dtype=float))
@@ -161,8 +160,7 @@ def box_max(jac: Callable[[Array], Array], lower: Array, upper: Array, T: Array,
         vals, grad = each(x)
         return -float(vals.sum()), -grad.ravel()
 
-    res = minimize(fun, q0.ravel(), jac=True, method="L-BFGS-B", bounds=_bounds_list(lo, hi),
-                   options={"maxiter": maxiter * 2, "ftol": 1e-13, "gtol": 1e-7})
+    res = lbfgsb(fun, q0.ravel(), _bounds_list(lo, hi), maxiter=maxiter * 2, ftol=1e-13, gtol=1e-7)
     x = np.clip(res.x, lo, hi).reshape(m, n)
     vals, grad = each(x.ravel())
     # Projected gradient per start: the joint stop (ftol on the sum) may leave one start
@@ -170,9 +168,8 @@ def box_max(jac: Callable[[Array], Array], lower: Array, upper: Array, T: Array,
     pg = np.where(((x <= lower) & (grad < 0)) | ((x >= upper) & (grad > 0)), 0.0, grad)
     bad = np.flatnonzero(np.max(np.abs(pg), axis=1) > 1e-5 * np.maximum(1.0, vals))
     for j in bad:
-        rj = minimize(lambda y: (lambda v, g: (-float(v[0]), -g[0]))(*each(y)), x[j], jac=True,
-                      method="L-BFGS-B", bounds=_bounds_list(lower, upper),
-                      options={"maxiter": maxiter})
+        rj = lbfgsb(lambda y: (lambda v, g: (-float(v[0]), -g[0]))(*each(y)), x[j],
+                    _bounds_list(lower, upper), maxiter=maxiter)
         xj = np.clip(rj.x, lower, upper)
         vj = each(xj)[0][0]
         if vj > vals[j]:
@@ -192,8 +189,6 @@ def polish_in_box(jac: Callable[[Array], Array], lower: Array, upper: Array, q0:
     exact design, the relaxation's weights to move the support of an approximate one).
     ``periodic`` (n,) marks joints moved without limits and wrapped back into the box.
     """
-    from scipy.optimize import minimize
-
     from .swap_kernels import polish_objective
 
     box_lo, box_hi = lower, upper
@@ -231,8 +226,7 @@ def polish_in_box(jac: Callable[[Array], Array], lower: Array, upper: Array, q0:
         if not np.isfinite(a0):
             return q0
     f0 = fun(q0.ravel())[0]
-    res = minimize(fun, q0.ravel(), jac=True, method="L-BFGS-B", bounds=_bounds_list(lo, hi),
-                   options={"maxiter": maxiter, "ftol": 1e-15, "gtol": gtol})
+    res = lbfgsb(fun, q0.ravel(), _bounds_list(lo, hi), maxiter=maxiter, ftol=1e-15, gtol=gtol)
     x = np.clip(res.x, lo, hi)
     if not fun(x)[0] < f0:
         return q0

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._lbfgsb import lbfgsb
 from ..criteria import Criterion, LinearCriterion
 from ..models import KinematicModel
 from .multistart import plan_figures
@@ -65,8 +66,6 @@ def screen(model: KinematicModel, starts: list[tuple[str, Array]], criterion: Cr
            ) -> tuple[list[Screened], bool]:
     """An L-BFGS-B run from each start (label, (m, n) plan); returns the runs and whether the
     deadline (a ``time.perf_counter()`` value) left some starts unrun."""
-    from scipy.optimize import minimize
-
     obj = _Objective(eng)
     lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
     m = eng.m
@@ -83,9 +82,8 @@ def screen(model: KinematicModel, starts: list[tuple[str, Array]], criterion: Cr
         lbx[fixed], ubx[fixed] = x0[fixed], x0[fixed]
         if not np.isfinite(obj(x0.reshape(-1))[0]):
             continue
-        res = minimize(obj, x0.reshape(-1), jac=True, method="L-BFGS-B",
-                       bounds=list(zip(lbx.reshape(-1), ubx.reshape(-1))),
-                       options={"maxiter": int(max_iter), "gtol": 1e-7})
+        res = lbfgsb(obj, x0.reshape(-1), list(zip(lbx.reshape(-1), ubx.reshape(-1))),
+                     maxiter=int(max_iter), gtol=1e-7)
         q = np.asarray(res.x, dtype=float).reshape(m, -1)
         q[:, wrap] = lo[wrap] + np.mod(q[:, wrap] - lo[wrap], 2 * np.pi)
         q = np.clip(q, lo, hi)

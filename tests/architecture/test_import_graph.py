@@ -20,7 +20,7 @@ PACKAGE = Path(__file__).resolve().parents[2] / "optdesign"
 #: ``""`` is the package itself (``optdesign/__init__.py``, the public facade).
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("errors", ("errors",)),
-    ("helpers", ("_validation", "_constraints", "_threads", "_interrupt", "_progress", "limits")),
+    ("helpers", ("_validation", "_constraints", "_threads", "_interrupt", "_progress", "_lbfgsb", "limits")),
     ("formats", ("formats",)),
     ("criteria", ("criteria",)),
     ("models", ("models",)),
