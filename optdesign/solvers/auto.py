@@ -59,8 +59,8 @@ from .multistart import best_result, model_bounds
 from .feasibility import feasible_rows, random_start
 from .nlp.engine import get_engine
 from .nlp.runs import Start
-from .auto_search import (EFFORT_NAMES, STAGES, Search, _Context, certify, polish_seeds, tighten,
-                          screened_search, screens)
+from .auto_search import (EFFORT_NAMES, STAGES, Search, _Context, certify, polish_seeds,
+                          screenable, screened_search, screens, start_bound, tighten)
 from .seeds import (call_method, check_pose_count, default_pose_count, initial_seeds, method_seeds,
                     narrow_joints, pattern_seeds, wide_joint_variants)
 
@@ -210,13 +210,24 @@ def try_pattern(model: KinematicModel, poses: int | None, criterion: Criterion,
     if poses is None and count is not None:
         pseeds, _, _, _ = pattern_seeds(model, m)
     check_pose_count(model, m, prior)
-    free = get_engine(model, m, criterion).free_joints
     effort = settings.effort
     effort = EFFORT_NAMES[effort] if isinstance(effort, str) else int(effort)
+    # The screened search's bound starts now when no joint is narrow and no pattern may be
+    # optimal, so that it is computed while the kernels are compiled (next line) and searched.
+    pending = None
+    if (not narrow_joints(model).any() and getattr(pat, "status", None) != OPTIMAL
+            and screenable(model, criterion, settings, prior)):
+        pending = start_bound(model, m, criterion, effort)
+    try:
+        free = get_engine(model, m, criterion, compile_now=True).free_joints
+    except BaseException:
+        if pending is not None:
+            pending.cancel()
+        raise
     budget = settings.time_budget
     ctx = _Context(model, criterion, seed, settings, m, free, bool(narrow_joints(model, free).any()),
                    t_start, None if settings.max_time is None else t_start + float(settings.max_time),
-                   prior, effort, None if budget is None else t_start + float(budget))
+                   prior, effort, None if budget is None else t_start + float(budget), pending)
     pseeds = initial_seeds(settings.initial, model, m, _WHERE) + list(pseeds)
     bounds = None if prior is not None else model_bounds(model, m)
     search = Search(bounds, criterion.bound_of(bounds) is not None, np.random.default_rng(seed),
@@ -386,10 +397,20 @@ class AutoMethod(Method):
         prior = None if problem.prior is None else np.asarray(problem.prior, dtype=float)
         ctx, search = try_pattern(problem.model, problem.poses, crit, settings, problem.seed,
                                   t_start, prior)
+        if ctx.bound is not None and (search.winner is not None or not screens(ctx)):
+            ctx.bound.cancel()
         if search.winner is not None:
             return search.winner
         if screens(ctx):
-            return pick_winner(ctx, tighten(ctx, screened_search(ctx, certify(ctx, search))))
+            # The bound is computed beside the search, which does not read it (so its plan is
+            # the same whether the bound came from the cache or not); certify waits for it.
+            pending = ctx.bound or start_bound(ctx.model, ctx.m, ctx.criterion, ctx.effort)
+            try:
+                search = screened_search(ctx, search)
+            except BaseException:
+                pending.cancel()
+                raise
+            return pick_winner(ctx, tighten(ctx, certify(ctx, search, pending)))
         search = run_candidate_methods(ctx, search)
         search = polish_seeds(ctx, search, () if search.done else search.pending)
         search = random_restarts(ctx, replace(search, pending=()))

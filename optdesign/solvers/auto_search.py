@@ -31,12 +31,12 @@ from ..result import CONVERGED, Result
 from .feasibility import random_start
 from .nlp.engine import get_engine
 from .nlp.runs import RunRecord, Start, polish
-from .relax_cache import relaxation_design
+from .relax_cache import PendingRelaxation, relaxation_alongside, relaxation_design
 from .screen import Screened, perturbed, screen
 from .seeds import wide_joint_variants
 
 __all__ = ["EFFORT_NAMES", "STAGES", "BOUND_OPTIONS", "Search", "polish_seeds", "screens",
-           "certify", "screened_search", "tighten"]
+           "screenable", "start_bound", "certify", "screened_search", "tighten"]
 
 Seed = tuple[str, np.ndarray]
 #: The candidate methods auto runs by default (the screened search replaces them).
@@ -80,6 +80,7 @@ class _Context:
     prior: np.ndarray | None = None           # M0 (SI): measured poses, tolerances
     effort: int = 1
     cap: float | None = None                  # time_budget: no new step starts after it
+    bound: PendingRelaxation | None = None    # the screened search's bound, started early
 
     def capped(self) -> bool:
         """Whether the time budget is spent (no new step may start)."""
@@ -144,30 +145,48 @@ def polish_seeds(ctx: _Context, search: Search, new: tuple[Seed, ...],
                    nlp_seconds=search.nlp_seconds + time.perf_counter() - t0)
 
 
-def screens(ctx: _Context) -> bool:
-    """Whether the screened search runs: no joint narrower than pi, no prior, no measuring
-    cell, the D or A criterion and the default candidate methods (else the method pipeline)."""
-    s = ctx.settings
-    return (not ctx.narrow and ctx.prior is None and getattr(ctx.model, "cell", None) is None
-            and ctx.criterion.name in ("D", "A") and getattr(ctx.criterion, "W", None) is None
+def screenable(model: KinematicModel, criterion: Criterion, settings: Any,
+               prior: np.ndarray | None) -> bool:
+    """What :func:`screens` asks beyond the joints: no prior, no measuring cell, the D or A
+    criterion and the default candidate methods."""
+    s = settings
+    return (prior is None and getattr(model, "cell", None) is None
+            and criterion.name in ("D", "A") and getattr(criterion, "W", None) is None
             and tuple(s.methods) == DEFAULT_METHODS and s.exchange_options is None
             and s.relax_options is None)
 
 
-def certify(ctx: _Context, search: Search) -> Search:
+def screens(ctx: _Context) -> bool:
+    """Whether the screened search runs: no joint narrower than pi (of those that move M) and
+    :func:`screenable` (else the method pipeline)."""
+    return not ctx.narrow and screenable(ctx.model, ctx.criterion, ctx.settings, ctx.prior)
+
+
+def start_bound(model: KinematicModel, m: int, criterion: Criterion, effort: int) -> PendingRelaxation:
+    """The relaxation bound of :func:`certify`, started beside the search: read from the cache,
+    or computed in a forked process on a spare core while the search runs (a first run on a
+    robot then takes the longer of the two, not their sum), or when :func:`certify` asks."""
+    return relaxation_alongside(model, m, criterion, BOUND_OPTIONS[effort])
+
+
+def certify(ctx: _Context, search: Search, pending: PendingRelaxation | None = None) -> Search:
     """The relaxation bound for the asked criterion (its run certifies the other criterion's
     bound too), cached per model and effort: one relaxation serves every pose count. Runs
-    whatever the budget (without it the result could not state its efficiency)."""
+    whatever the budget (without it the result could not state its efficiency). ``pending``:
+    the computation :func:`start_bound` started (its wait is the seconds stated)."""
     t0 = time.perf_counter()
+    alongside = pending is not None and pending.alongside
     try:
-        rel, cached = relaxation_design(ctx.model, ctx.m, ctx.criterion, BOUND_OPTIONS[ctx.effort])
+        rel, cached = (pending.result() if pending is not None else
+                       relaxation_design(ctx.model, ctx.m, ctx.criterion, BOUND_OPTIONS[ctx.effort]))
     except (OptdesignError, ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
         return search.with_sub("relax", {"seconds": round(time.perf_counter() - t0, 6),
                                          "error": f"{type(e).__name__}: {e}", "status": None})
     search = replace(search, bounds=criteria.tightest(search.bounds, rel.bounds_for(ctx.m)),
                      certified=True, relaxed_by="relax")
     return search.with_sub("relax", {"seconds": round(time.perf_counter() - t0, 6), "error": None,
-                                     "status": CONVERGED, "cached": cached, "kw_gap": rel.kw_gap})
+                                     "status": CONVERGED, "cached": cached, "kw_gap": rel.kw_gap,
+                                     "alongside": alongside})
 
 
 def tighten(ctx: _Context, search: Search) -> Search:
@@ -235,7 +254,7 @@ def screened_search(ctx: _Context, search: Search) -> Search:
     first local search always runs); the result then says ``user_limit``.
     """
     model, m, crit = ctx.model, ctx.m, ctx.criterion
-    eng = get_engine(model, m, crit)
+    eng = get_engine(model, m, crit, compile_now=True)
     streams = np.random.SeedSequence(ctx.seed).spawn(len(STAGES))
     pool: list[Screened] = []
     chains: list[Screened] = []

@@ -15,6 +15,11 @@ bound, stated with its KW gap over the box.
 A tight relaxation (the highest effort's settings, seconds more) can be computed once per
 robot in a detached background process (:func:`start_background`) into the disk cache, where
 :func:`cached_relaxation` finds it for the runs that follow.
+
+:func:`relaxation_alongside` starts the relaxation a run needs on a spare core (a forked
+process, when the machine has two or more cores for this process and ``fork`` exists), so that
+a first run on a robot computes its bound while it searches instead of before; the same
+function, the same seed, the same numbers, in the time of the longer of the two.
 """
 
 from __future__ import annotations
@@ -37,8 +42,8 @@ from ..formats import cache
 from ..models import KinematicModel
 from ..models.base import model_fingerprint
 
-__all__ = ["Relaxation", "relaxation_design", "cached_relaxation", "start_background", "wait",
-           "clear_cache", "SEED"]
+__all__ = ["Relaxation", "relaxation_design", "cached_relaxation", "relaxation_alongside",
+           "PendingRelaxation", "start_background", "wait", "clear_cache", "SEED"]
 
 #: The seed of the candidates (the relaxation does not depend on the user's seed).
 SEED = 0
@@ -114,11 +119,110 @@ def relaxation_design(model: KinematicModel, k: int, criterion: Criterion,
     b = replace(out.bounds, source=source, sources={n: source for n in out.bounds.sources})
     rel = Relaxation(int(k), b, float(out.info.get("kw_gap", np.nan)), time.perf_counter() - t0,
                      model.n_params)
+    _remember(key, rel)
+    cache.write("relaxation", key, _to_json(rel))
+    return rel, False
+
+
+def _remember(key: str, rel: Relaxation) -> None:
     if len(_MEMORY) > 16:
         _MEMORY.clear()
     _MEMORY[key] = rel
-    cache.write("relaxation", key, _to_json(rel))
-    return rel, False
+
+
+def _spare_core() -> bool:
+    """Whether a forked process can run beside this one: two or more cores for this process,
+    the ``fork`` start method, and this process not a daemon (which may not have children)."""
+    import multiprocessing as mp
+
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return (cores >= 2 and "fork" in mp.get_all_start_methods()
+            and not mp.current_process().daemon)
+
+
+def _alongside_main(conn: Any, model: KinematicModel, k: int, criterion: Criterion,
+                    options: dict[str, Any]) -> None:
+    """The forked process: the relaxation, sent back (and stored in the disk cache)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the caller stops it (Ctrl-C reaches both)
+    try:
+        conn.send(("ok", relaxation_design(model, k, criterion, options)[0]))
+    except BaseException:  # noqa: BLE001 - the caller computes it itself and sees the error
+        conn.send(("failed", None))
+    finally:
+        conn.close()
+
+
+class PendingRelaxation:
+    """A relaxation computed beside the caller's work (or when asked for, without a spare
+    core): :meth:`result` waits for it; :meth:`cancel` stops it."""
+
+    def __init__(self, model: KinematicModel, k: int, criterion: Criterion,
+                 options: dict[str, Any], hit: Relaxation | None) -> None:
+        self._args = (model, int(k), criterion, dict(options))
+        self._hit, self._proc, self._conn = hit, None, None
+        if hit is None and _spare_core():
+            import multiprocessing as mp
+
+            fork = mp.get_context("fork")
+            self._conn, child = fork.Pipe(duplex=False)
+            try:
+                self._proc = fork.Process(target=_alongside_main, args=(child, *self._args),
+                                          daemon=True, name="optdesign-relaxation")
+                self._proc.start()
+            except OSError:                     # no process to be had: computed when asked
+                self._proc = None
+            finally:
+                child.close()
+
+    @property
+    def alongside(self) -> bool:
+        """Whether a process computes it beside the caller."""
+        return self._proc is not None
+
+    def result(self) -> tuple[Relaxation, bool]:
+        """(the relaxation, whether it came from a cache); computed here if the process failed."""
+        if self._hit is not None:
+            return self._hit, True
+        got = None
+        if self._proc is not None:
+            try:
+                got = self._conn.recv()
+            except (EOFError, OSError):         # the process died: compute it here
+                got = None
+            finally:
+                self.cancel(wait=got is not None)
+        if got is not None and got[0] == "ok":
+            model, _, criterion, options = self._args
+            _remember(_key(model, criterion, options), got[1])
+            self._hit = got[1]
+            return got[1], False
+        return relaxation_design(*self._args)
+
+    def cancel(self, wait: bool = False) -> None:
+        """Stop the process (if any) and release it; ``wait``: let it exit by itself first
+        (it has sent its result and stored it)."""
+        if self._proc is not None:
+            if wait:
+                self._proc.join(5.0)
+            if self._proc.is_alive():
+                self._proc.terminate()
+            self._proc.join()
+            self._proc = None
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+
+def relaxation_alongside(model: KinematicModel, k: int, criterion: Criterion,
+                         options: dict[str, Any]) -> PendingRelaxation:
+    """:func:`relaxation_design` started beside the caller's work: from the cache at once, else
+    in a forked process on a spare core, else (one core, no ``fork``) when asked for."""
+    return PendingRelaxation(model, k, criterion, options, cached_relaxation(model, criterion, options))
 
 
 def cached_relaxation(model: KinematicModel, criterion: Criterion,
@@ -153,10 +257,11 @@ def start_background(model: KinematicModel, k: int, criterion: Criterion, option
         root = str(Path(__file__).resolve().parents[2])
         path = os.pathsep.join([root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
         env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONPATH": path}
-        # A session of its own: a Ctrl-C in the terminal stops the design, not this.
+        # A process group of its own: a Ctrl-C in the terminal stops the design, not this
+        # (cache.BACKGROUND: why not a session of its own).
         _BUILDS[key] = subprocess.Popen((["nice", "-n", "10"] if shutil.which("nice") else []) + cmd,
                                         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                        stderr=subprocess.DEVNULL, env=env, start_new_session=True)
+                                        stderr=subprocess.DEVNULL, env=env, **cache.BACKGROUND)
         return True
     except (OSError, pickle.PicklingError, TypeError, AttributeError):
         for f in (marker, job):  # an optimisation only: the design goes on without it

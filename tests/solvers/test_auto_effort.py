@@ -8,6 +8,8 @@ computed once is restated exactly for another pose count.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -152,3 +154,65 @@ def test_a_background_run_stores_the_tight_bound_for_the_runs_after(arm, tmp_pat
     assert "relax_tight" not in optdesign.design(arm, 10, method="auto", seed=0, effort=3).info["sub_methods"]
     monkeypatch.setenv(cache.CACHE_ENV, "off")    # no cache: nothing runs in the background
     assert relax_cache.start_background(arm, 10, C.D, BOUND_OPTIONS[-1]) is False
+
+
+def _relaxation(arm):  # noqa: ANN001
+    from optdesign.solvers.auto_search import BOUND_OPTIONS
+
+    return arm, 8, C.D, BOUND_OPTIONS[0]
+
+
+def test_the_bound_computed_alongside_equals_the_one_computed_here(arm, monkeypatch) -> None:  # noqa: ANN001
+    """The forked computation on a spare core gives the in-process relaxation to the last bit;
+    without a spare core it is computed when asked; a process that dies is made up for here."""
+    relax_cache.clear_cache()
+    here, cached = relax_cache.relaxation_design(*_relaxation(arm))
+    assert cached is False
+    relax_cache.clear_cache()
+    monkeypatch.setattr(relax_cache, "_spare_core", lambda: True)
+    pending = relax_cache.relaxation_alongside(*_relaxation(arm))
+    assert pending.alongside
+    got, cached = pending.result()
+    assert cached is False and got.bounds_k0 == here.bounds_k0 and got.kw_gap == here.kw_gap
+    assert relax_cache.cached_relaxation(arm, C.D, _relaxation(arm)[3]) == got   # kept in memory
+    assert not pending.alongside                     # the process is gone once read
+    relax_cache.clear_cache()
+    monkeypatch.setattr(relax_cache, "_alongside_main", lambda conn, *a: os._exit(3))
+    dead = relax_cache.relaxation_alongside(*_relaxation(arm))
+    assert dead.result()[0].bounds_k0 == here.bounds_k0
+    relax_cache.clear_cache()
+    monkeypatch.setattr(relax_cache, "_spare_core", lambda: False)
+    later = relax_cache.relaxation_alongside(*_relaxation(arm))
+    assert not later.alongside and later.result()[0].bounds_k0 == here.bounds_k0
+
+
+def test_a_cancelled_computation_leaves_no_process(arm, monkeypatch) -> None:  # noqa: ANN001
+    import time
+
+    relax_cache.clear_cache()
+    monkeypatch.setattr(relax_cache, "_spare_core", lambda: True)
+    monkeypatch.setattr(relax_cache, "_alongside_main", lambda conn, *a: time.sleep(60))
+    pending = relax_cache.relaxation_alongside(*_relaxation(arm))
+    proc = pending._proc
+    assert proc is not None and proc.is_alive()
+    t0 = time.perf_counter()
+    pending.cancel()
+    assert not proc.is_alive() and time.perf_counter() - t0 < 5.0 and not pending.alongside
+
+
+def test_auto_gives_the_same_plan_with_the_bound_alongside_or_before(arm, monkeypatch) -> None:  # noqa: ANN001
+    """The screened search does not read the bound: the plan is the same whether the bound was
+    computed beside it, in this process after it, or read from the cache."""
+    plans = []
+    for spare in (True, False):
+        relax_cache.clear_cache()
+        monkeypatch.setattr(relax_cache, "_spare_core", lambda spare=spare: spare)
+        r = optdesign.design(arm, poses=8, method="auto", seed=5, effort=0)
+        assert r.info["sub_methods"]["relax"]["alongside"] is spare
+        plans.append((r.plan.q, r.bounds.log_det_max))
+    r = optdesign.design(arm, poses=8, method="auto", seed=5, effort=0)
+    assert r.info["sub_methods"]["relax"]["cached"] is True
+    plans.append((r.plan.q, r.bounds.log_det_max))
+    for q, b in plans[1:]:
+        np.testing.assert_array_equal(q, plans[0][0])
+        assert b == plans[0][1]

@@ -112,3 +112,44 @@ def test_an_engine_moves_to_the_kernels_once_they_are_built(arm, folder) -> None
     x = arm.random_poses(6, np.random.default_rng(1)).reshape(-1)
     np.testing.assert_allclose(fast.derivatives(x, 1).grad, vm.derivatives(x, 1).grad, rtol=1e-11)
     clear_engines()
+
+
+@needs_cc
+def test_compile_now_builds_the_quick_stage_first(arm, folder) -> None:  # noqa: ANN001
+    """A screened search asks for the kernels now: the engine is compiled from its first call
+    (the -O0 stage built before it returns), the -O1 stage follows in the background, and
+    both give the virtual machine's figures."""
+    import os
+
+    from optdesign.solvers.nlp.engine import clear_engines, get_engine
+
+    clear_engines()
+    eng = get_engine(arm, 5, C.D, compile_now=True)
+    assert eng.compiled and list(folder.glob("kernels-*.so"))
+    procs = list(compiled._BUILDS.values())
+    assert len(procs) == 1                              # the -O1 stage, in the background
+    # in a process group of its own (a Ctrl-C in the terminal does not reach it), in the same
+    # session (so that its nice value is honoured under autogroup scheduling)
+    if procs[0].poll() is None:
+        try:
+            assert os.getpgid(procs[0].pid) == procs[0].pid != os.getpgid(0)
+            assert os.getsid(procs[0].pid) == os.getsid(0)
+        except ProcessLookupError:                      # it finished in between
+            pass
+    assert compiled.wait(120.0)
+    later = get_engine(arm, 5, C.D)
+    assert later is eng
+    os.environ[compiled.COMPILE_ENV] = "0"
+    try:
+        vm = Engine(arm, 5, C.D)
+    finally:
+        del os.environ[compiled.COMPILE_ENV]
+    x = arm.random_poses(5, np.random.default_rng(2)).reshape(-1)
+    np.testing.assert_allclose(eng.derivatives(x, 2).hess, vm.derivatives(x, 2).hess, rtol=1e-10, atol=1e-12)
+    clear_engines()
+
+
+def test_compile_now_without_a_compiler_stays_on_the_virtual_machine(arm, folder, monkeypatch) -> None:  # noqa: ANN001
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    assert not Engine(arm, 4, C.D, compile_now=True).compiled
+    assert compiled._BUILDS == {} and not list(folder.glob("kernels-*"))

@@ -9,8 +9,9 @@ which is most of a screening run of ``auto`` and a good part of an IPOPT iterati
 Compiling takes seconds, so it is done once per robot, in the background, into the on-disk
 cache (:mod:`optdesign.formats.cache`): a run uses the library an earlier run built, and
 otherwise starts the build and uses the virtual machine until the build's first stage
-(``-O0``, about a second) is ready, when :func:`~.engine.get_engine` moves to it; the second
-stage (``-O1``) replaces it for the runs that follow. A
+(``-O0``, about half a second) is ready, when :func:`~.engine.get_engine` moves to it (a
+screened search, which evaluates the kernels thousands of times, waits for that stage
+instead); the second stage (``-O1``) replaces it for the runs that follow. A
 library is checked against the virtual machine when it is loaded; one that disagrees (or
 does not load) is deleted and not used.
 
@@ -42,6 +43,8 @@ COMPILE_ENV = "OPTDESIGN_COMPILE"
 _VERSION = 2
 #: A build younger than this (seconds) is taken to be still running in another process.
 _BUILD_STALE_S = 300.0
+#: Longest wait (seconds) for a build's quick stage asked for now (about a second is usual).
+_NOW_TIMEOUT_S = 30.0
 #: Builds this process started: library path -> the compiler's process.
 _BUILDS: dict[Path, subprocess.Popen] = {}
 
@@ -66,9 +69,12 @@ def library_path(model: KinematicModel, names: Sequence[str]) -> Path | None:
     return folder / f"kernels-{key}.so"
 
 
-def kernels(model: KinematicModel, functions: Sequence[Any]) -> tuple[list[Any], bool]:
+def kernels(model: KinematicModel, functions: Sequence[Any], now: bool = False
+            ) -> tuple[list[Any], bool]:
     """The compiled forms of ``functions`` (CasADi functions of one pose), or the functions
-    themselves; (functions, whether compiled). Starts a background build when none exists."""
+    themselves; (functions, whether compiled). Starts a background build when none exists;
+    ``now``: its quick first stage (``-O0``) is built here first, for a caller about to spend
+    more than that in the virtual machine (a screened search: thousands of evaluations)."""
     functions = list(functions)
     if _compiler() is None:
         return functions, False
@@ -79,7 +85,11 @@ def kernels(model: KinematicModel, functions: Sequence[Any]) -> tuple[list[Any],
         loaded = _load(path, functions)
         if loaded is not None:
             return loaded, True
-    _start_build(path, functions)
+    _start_build(path, functions, now)
+    if now and path.is_file():
+        loaded = _load(path, functions)
+        if loaded is not None:
+            return loaded, True
     return functions, False
 
 
@@ -118,8 +128,9 @@ def _load(path: Path, functions: list[Any]) -> list[Any] | None:
         return None
 
 
-def _start_build(path: Path, functions: list[Any]) -> None:
-    """Generate the C source and compile it in a detached background process."""
+def _start_build(path: Path, functions: list[Any], now: bool = False) -> None:
+    """Generate the C source and compile it in a detached background process (``now``: its
+    ``-O0`` stage here, the ``-O1`` one in the background)."""
     import casadi as ca
 
     proc = _BUILDS.get(path)
@@ -149,16 +160,30 @@ def _start_build(path: Path, functions: list[Any]) -> None:
     # Two builds: -O0 is ready in about a second (7x the virtual machine), in time for the
     # run that started it; -O1 (17x) then replaces it for the runs after.
     cc, tmp0 = _compiler(), path.parent / f"{stem}_0.so"
-    cmd = (f"{cc} -O0 -shared -fPIC -o {q(str(tmp0))} {q(str(src))} && mv -f {q(str(tmp0))} {q(str(path))}; "
-           f"{cc} -O1 -shared -fPIC -o {q(str(tmp))} {q(str(src))} && mv -f {q(str(tmp))} {q(str(path))}; "
+    quick = f"{cc} -O0 -shared -fPIC -o {q(str(tmp0))} {q(str(src))} && mv -f {q(str(tmp0))} {q(str(path))}; "
+    if now:
+        try:
+            subprocess.run(["sh", "-c", quick], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL, timeout=_NOW_TIMEOUT_S, check=False)
+        except (OSError, subprocess.TimeoutExpired):
+            pass                                  # the background build below tries again
+        finally:
+            try:
+                tmp0.unlink()
+            except OSError:
+                pass
+        if path.is_file():
+            quick = ""
+    cmd = (quick + f"{cc} -O1 -shared -fPIC -o {q(str(tmp))} {q(str(src))} && mv -f {q(str(tmp))} {q(str(path))}; "
            f"rm -f {q(str(src))} {q(str(tmp))} {q(str(tmp0))} {q(str(marker))}")
     try:
-        # A session of its own: a Ctrl-C in the terminal stops the design, not the build,
-        # and the build finishes (or fails, leaving nothing) after this process has exited.
+        # A process group of its own (cache.BACKGROUND): a Ctrl-C in the terminal stops the
+        # design, not the build, which finishes (or fails, leaving nothing) after this
+        # process has exited.
         _BUILDS[path] = subprocess.Popen(["nice", "-n", "10", "sh", "-c", cmd] if shutil.which("nice")
                                          else ["sh", "-c", cmd], stdin=subprocess.DEVNULL,
                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                         start_new_session=True)
+                                         **cache.BACKGROUND)
     except OSError:
         pass
 

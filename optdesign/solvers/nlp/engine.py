@@ -71,10 +71,13 @@ class Engine:
     prior : ndarray (p, p), optional
         Information already known (SI units), added to ``M(q)`` in the objective and its
         derivatives.
+    compile_now : bool
+        Without compiled kernels on disk, build their quick stage before going on
+        (:func:`.compiled.kernels`) rather than start on the virtual machine.
     """
 
     def __init__(self, model: KinematicModel, m: int, criterion: Criterion,
-                 prior: Array | None = None) -> None:
+                 prior: Array | None = None, compile_now: bool = False) -> None:
         import casadi as ca
 
         self.model, self.m, self.criterion = model, m, criterion
@@ -100,7 +103,7 @@ class Engine:
                     ca.Function(f_h, [q, c], [ca.densify(ca.vec(hc))])]
         # The same functions compiled, when an earlier run built them (.compiled).
         self.kernel_names = KERNEL_NAMES
-        pose_fns, self.compiled = kernels(model, pose_fns)
+        pose_fns, self.compiled = kernels(model, pose_fns, now=compile_now)
         for f in pose_fns:
             fm = f.map(m)
             buf, ev = fm.buffer()
@@ -212,12 +215,13 @@ def clear_engines() -> None:
 
 
 def get_engine(model: KinematicModel, m: int, criterion: Criterion,
-               prior: Array | None = None) -> Engine:
+               prior: Array | None = None, compile_now: bool = False) -> Engine:
     """The numeric engine of this shape (and prior), built once; built again (cheap) on the
-    compiled kernels once a background build of them has finished."""
+    compiled kernels once a background build of them has finished (``compile_now``: the
+    build's quick stage is waited for, see :class:`Engine`)."""
     key = ("engine", id(model), m, criterion, _prior_key(prior))
-    eng = _ENGINES.get(key, model, lambda: Engine(model, m, criterion, prior))
-    if not eng.compiled and kernels_ready(model, eng.kernel_names):
-        eng = Engine(model, m, criterion, prior)
+    eng = _ENGINES.get(key, model, lambda: Engine(model, m, criterion, prior, compile_now))
+    if not eng.compiled and (compile_now or kernels_ready(model, eng.kernel_names)):
+        eng = Engine(model, m, criterion, prior, compile_now)
         _ENGINES.put(key, model, eng)
     return eng
