@@ -219,7 +219,9 @@ def try_pattern(model: KinematicModel, poses: int | None, criterion: Criterion,
             and screenable(model, criterion, settings, prior)):
         pending = start_bound(model, m, criterion, effort)
     try:
-        free = get_engine(model, m, criterion, compile_now=True).free_joints
+        # The kernels' quick stage is built now for a screened search (thousands of kernel
+        # calls); for the other paths, in the background while the virtual machine serves.
+        free = get_engine(model, m, criterion, compile_now=pending is not None).free_joints
     except BaseException:
         if pending is not None:
             pending.cancel()

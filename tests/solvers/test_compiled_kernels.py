@@ -125,7 +125,8 @@ def test_compile_now_builds_the_quick_stage_first(arm, folder) -> None:  # noqa:
 
     clear_engines()
     eng = get_engine(arm, 5, C.D, compile_now=True)
-    assert eng.compiled and list(folder.glob("kernels-*.so"))
+    assert eng.compiled and eng.kernel_stage == compiled.QUICK
+    assert [p.name for p in folder.glob("kernels-*.so")] == [compiled.quick_path(eng.library).name]
     procs = list(compiled._BUILDS.values())
     assert len(procs) == 1                              # the -O1 stage, in the background
     # in a process group of its own (a Ctrl-C in the terminal does not reach it), in the same
@@ -137,15 +138,20 @@ def test_compile_now_builds_the_quick_stage_first(arm, folder) -> None:  # noqa:
         except ProcessLookupError:                      # it finished in between
             pass
     assert compiled.wait(120.0)
+    # the final library replaces the quick one on disk, and this process moves to it (a file
+    # of another name: the loader would hand back the quick one under the same name)
+    assert [p.name for p in folder.glob("kernels-*.so")] == [eng.library.name]
     later = get_engine(arm, 5, C.D)
-    assert later is eng
+    assert later is not eng and later.kernel_stage == compiled.FINAL
+    assert get_engine(arm, 5, C.D) is later
     os.environ[compiled.COMPILE_ENV] = "0"
     try:
         vm = Engine(arm, 5, C.D)
     finally:
         del os.environ[compiled.COMPILE_ENV]
     x = arm.random_poses(5, np.random.default_rng(2)).reshape(-1)
-    np.testing.assert_allclose(eng.derivatives(x, 2).hess, vm.derivatives(x, 2).hess, rtol=1e-10, atol=1e-12)
+    for e in (eng, later):
+        np.testing.assert_allclose(e.derivatives(x, 2).hess, vm.derivatives(x, 2).hess, rtol=1e-10, atol=1e-12)
     clear_engines()
 
 

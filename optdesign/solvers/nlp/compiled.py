@@ -35,10 +35,13 @@ from ...formats import cache
 from ...models import KinematicModel
 from ...models.base import model_fingerprint
 
-__all__ = ["COMPILE_ENV", "kernels", "kernels_ready", "wait", "library_path"]
+__all__ = ["COMPILE_ENV", "FINAL", "QUICK", "kernels", "kernels_ready", "wait", "library_path",
+           "quick_path"]
 
 #: The environment variable that turns compiling off (``0``, ``off``, ``no``, ``false``).
 COMPILE_ENV = "OPTDESIGN_COMPILE"
+#: The stages of a build: the quick ``-O0`` library, then the final ``-O1`` one.
+QUICK, FINAL = "-O0", "-O1"
 #: Version of the generated kernels: bump when the engine's functions change.
 _VERSION = 2
 #: A build younger than this (seconds) is taken to be still running in another process.
@@ -59,7 +62,8 @@ def _compiler() -> str | None:
 
 
 def library_path(model: KinematicModel, names: Sequence[str]) -> Path | None:
-    """Where the compiled kernels of ``model`` live (None: the disk cache is off)."""
+    """Where the compiled kernels of ``model`` live (None: the disk cache is off): the
+    ``-O1`` library; the quick ``-O0`` one, until it is built, is :func:`quick_path` of it."""
     folder = cache.cache_dir()
     if folder is None:
         return None
@@ -69,37 +73,50 @@ def library_path(model: KinematicModel, names: Sequence[str]) -> Path | None:
     return folder / f"kernels-{key}.so"
 
 
-def kernels(model: KinematicModel, functions: Sequence[Any], now: bool = False
-            ) -> tuple[list[Any], bool]:
+def quick_path(path: Path) -> Path:
+    """The quick stage's library beside the final one. A file name of its own: a process
+    that loaded it loads the final library later as a new one (the dynamic loader hands back
+    the library already loaded under a name, whatever the file under that name is now)."""
+    return path.with_name(f"{path.stem}.quick.so")
+
+
+def _stages(path: Path) -> tuple[tuple[Path, str], ...]:
+    return ((path, FINAL), (quick_path(path), QUICK))
+
+
+def kernels(model: KinematicModel, functions: Sequence[Any], now: bool = False,
+            path: Path | None = None) -> tuple[list[Any], str | None]:
     """The compiled forms of ``functions`` (CasADi functions of one pose), or the functions
-    themselves; (functions, whether compiled). Starts a background build when none exists;
-    ``now``: its quick first stage (``-O0``) is built here first, for a caller about to spend
-    more than that in the virtual machine (a screened search: thousands of evaluations)."""
+    themselves; (functions, the stage compiled: :data:`FINAL`, :data:`QUICK` or None). Starts
+    a background build when none exists; ``now``: its quick first stage (``-O0``) is built
+    here first, for a caller about to spend more than that in the virtual machine (a screened
+    search: thousands of evaluations). ``path``: :func:`library_path` when known."""
     functions = list(functions)
     if _compiler() is None:
-        return functions, False
-    path = library_path(model, [f.name() for f in functions])
+        return functions, None
+    path = path or library_path(model, [f.name() for f in functions])
     if path is None:
-        return functions, False
-    if path.is_file():
-        loaded = _load(path, functions)
-        if loaded is not None:
-            return loaded, True
-    _start_build(path, functions, now)
-    if now and path.is_file():
-        loaded = _load(path, functions)
-        if loaded is not None:
-            return loaded, True
-    return functions, False
+        return functions, None
+    for tries in range(2):
+        for lib, stage in _stages(path):
+            if lib.is_file():
+                loaded = _load(lib, functions)
+                if loaded is not None:
+                    return loaded, stage
+        if tries == 0:
+            _start_build(path, functions, now)
+            if not now:
+                break
+    return functions, None
 
 
-def kernels_ready(model: KinematicModel, names: Sequence[str]) -> bool:
-    """Whether a build this process started for ``model`` has a library ready (its first,
-    quick stage is enough), so that an engine on the virtual machine may be built again on it."""
-    if not _BUILDS or _compiler() is None:
+def kernels_ready(path: Path | None, stage: str | None) -> bool:
+    """Whether a library better than ``stage`` (None: the virtual machine) is on disk at
+    ``path`` (:func:`library_path`), so that an engine may be built again on it; from a build
+    of this process or another's."""
+    if path is None or stage == FINAL or _compiler() is None:
         return False
-    path = library_path(model, names)
-    return path is not None and path in _BUILDS and path.is_file()
+    return path.is_file() or (stage is None and quick_path(path).is_file())
 
 
 def _symbol(f: Any) -> str:
@@ -135,6 +152,11 @@ def _start_build(path: Path, functions: list[Any], now: bool = False) -> None:
 
     proc = _BUILDS.get(path)
     if proc is not None and proc.poll() is None:
+        if now:                                   # this process's build: wait for its first stage
+            end = time.monotonic() + _NOW_TIMEOUT_S
+            while (not any(lib.is_file() for lib, _ in _stages(path)) and proc.poll() is None
+                   and time.monotonic() < end):
+                time.sleep(0.01)
         return
     marker = path.with_suffix(".building")
     try:
@@ -157,10 +179,10 @@ def _start_build(path: Path, functions: list[Any], now: bool = False) -> None:
         return
     src, tmp = path.parent / f"{stem}.c", path.parent / f"{stem}.so"
     q = shlex.quote
-    # Two builds: -O0 is ready in about a second (7x the virtual machine), in time for the
-    # run that started it; -O1 (17x) then replaces it for the runs after.
-    cc, tmp0 = _compiler(), path.parent / f"{stem}_0.so"
-    quick = f"{cc} -O0 -shared -fPIC -o {q(str(tmp0))} {q(str(src))} && mv -f {q(str(tmp0))} {q(str(path))}; "
+    # Two builds: -O0 is ready in about half a second (7x the virtual machine), in time for
+    # the run that started it; -O1 (17x) then replaces it for the runs after.
+    cc, tmp0, fast = _compiler(), path.parent / f"{stem}_0.so", quick_path(path)
+    quick = f"{cc} -O0 -shared -fPIC -o {q(str(tmp0))} {q(str(src))} && mv -f {q(str(tmp0))} {q(str(fast))}; "
     if now:
         try:
             subprocess.run(["sh", "-c", quick], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -172,10 +194,11 @@ def _start_build(path: Path, functions: list[Any], now: bool = False) -> None:
                 tmp0.unlink()
             except OSError:
                 pass
-        if path.is_file():
+        if fast.is_file():
             quick = ""
-    cmd = (quick + f"{cc} -O1 -shared -fPIC -o {q(str(tmp))} {q(str(src))} && mv -f {q(str(tmp))} {q(str(path))}; "
-           f"rm -f {q(str(src))} {q(str(tmp))} {q(str(tmp0))} {q(str(marker))}")
+    # The quick library goes once the final one is there (a process using it keeps its copy).
+    cmd = (quick + f"{cc} -O1 -shared -fPIC -o {q(str(tmp))} {q(str(src))} && mv -f {q(str(tmp))} {q(str(path))}"
+           f" && rm -f {q(str(fast))}; rm -f {q(str(src))} {q(str(tmp))} {q(str(tmp0))} {q(str(marker))}")
     try:
         # A process group of its own (cache.BACKGROUND): a Ctrl-C in the terminal stops the
         # design, not the build, which finishes (or fails, leaving nothing) after this

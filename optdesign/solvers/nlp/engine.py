@@ -21,7 +21,7 @@ from ...criteria import Criterion, LinearCriterion
 from ...criteria.derivatives import (CriterionDerivatives, HessianContraction,
                                      criterion_derivatives)
 from ...models import KinematicModel
-from .compiled import kernels, kernels_ready
+from .compiled import kernels, kernels_ready, library_path
 
 __all__ = ["Engine", "get_engine", "clear_engines", "ShapeCache", "KERNEL_NAMES"]
 
@@ -103,7 +103,9 @@ class Engine:
                     ca.Function(f_h, [q, c], [ca.densify(ca.vec(hc))])]
         # The same functions compiled, when an earlier run built them (.compiled).
         self.kernel_names = KERNEL_NAMES
-        pose_fns, self.compiled = kernels(model, pose_fns, now=compile_now)
+        self.library = library_path(model, KERNEL_NAMES)
+        pose_fns, self.kernel_stage = kernels(model, pose_fns, now=compile_now, path=self.library)
+        self.compiled = self.kernel_stage is not None
         for f in pose_fns:
             fm = f.map(m)
             buf, ev = fm.buffer()
@@ -221,7 +223,7 @@ def get_engine(model: KinematicModel, m: int, criterion: Criterion,
     build's quick stage is waited for, see :class:`Engine`)."""
     key = ("engine", id(model), m, criterion, _prior_key(prior))
     eng = _ENGINES.get(key, model, lambda: Engine(model, m, criterion, prior, compile_now))
-    if not eng.compiled and (compile_now or kernels_ready(model, eng.kernel_names)):
+    if (compile_now and not eng.compiled) or kernels_ready(eng.library, eng.kernel_stage):
         eng = Engine(model, m, criterion, prior, compile_now)
         _ENGINES.put(key, model, eng)
     return eng

@@ -304,7 +304,7 @@ def get_solver(model: KinematicModel, m: int, criterion: Criterion, profile: str
 
     criterion = get(criterion)
     engine = get_engine(model, m, criterion, prior)
-    key = ("solver", id(model), m, criterion, engine.compiled, profile, hessian, float(tol), int(max_iter),
+    key = ("solver", id(model), m, criterion, engine.kernel_stage, profile, hessian, float(tol), int(max_iter),
            None if prior is None else np.asarray(prior, dtype=float).tobytes(), constraints)
     return _SOLVERS.get(key, model,
                         lambda: build_solver(engine, profile, hessian, tol, max_iter, constraints))
