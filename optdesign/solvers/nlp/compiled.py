@@ -183,19 +183,8 @@ def _start_build(path: Path, functions: list[Any], now: bool = False) -> None:
     # the run that started it; -O1 (17x) then replaces it for the runs after.
     cc, tmp0, fast = _compiler(), path.parent / f"{stem}_0.so", quick_path(path)
     quick = f"{cc} -O0 -shared -fPIC -o {q(str(tmp0))} {q(str(src))} && mv -f {q(str(tmp0))} {q(str(fast))}; "
-    if now:
-        try:
-            subprocess.run(["sh", "-c", quick], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                           stderr=subprocess.DEVNULL, timeout=_NOW_TIMEOUT_S, check=False)
-        except (OSError, subprocess.TimeoutExpired):
-            pass                                  # the background build below tries again
-        finally:
-            try:
-                tmp0.unlink()
-            except OSError:
-                pass
-        if fast.is_file():
-            quick = ""
+    if now and _run_now(quick, tmp0) and fast.is_file():
+        quick = ""
     # The quick library goes once the final one is there (a process using it keeps its copy).
     cmd = (quick + f"{cc} -O1 -shared -fPIC -o {q(str(tmp))} {q(str(src))} && mv -f {q(str(tmp))} {q(str(path))}"
            f" && rm -f {q(str(fast))}; rm -f {q(str(src))} {q(str(tmp))} {q(str(tmp0))} {q(str(marker))}")
@@ -209,6 +198,21 @@ def _start_build(path: Path, functions: list[Any], now: bool = False) -> None:
                                          **cache.BACKGROUND)
     except OSError:
         pass
+
+
+def _run_now(cmd: str, leftover: Path) -> bool:
+    """Run a build stage here (its shell command); whether it ran to its end."""
+    try:
+        subprocess.run(["sh", "-c", cmd], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL, timeout=_NOW_TIMEOUT_S, check=False)
+        return True
+    except (OSError, subprocess.TimeoutExpired):
+        return False                              # the background build tries again
+    finally:
+        try:
+            leftover.unlink()
+        except OSError:
+            pass
 
 
 def wait(timeout: float = 120.0) -> bool:
