@@ -85,8 +85,12 @@ def fd_blocks(jac: Callable[[Array], Array], q: Array, lower: Array, upper: Arra
     """Blocks at poses q (m, n) and their derivatives by central differences, in one call.
 
     Returns ``B`` (m, r, p) and ``dB`` (m, n, r, p); the step is one-sided at a limit
-    (pass infinite limits for a periodic joint: its steps are never cut).
+    (pass infinite limits for a periodic joint: its steps are never cut). A ``jac`` with a
+    ``derivatives`` attribute (``q -> (B, dB)``, exact) gives them instead.
     """
+    exact = getattr(jac, "derivatives", None)
+    if exact is not None:
+        return exact(q)
     m, n = q.shape
     E = np.eye(n) * h
     qp = np.minimum(q[:, None, :] + E[None], upper)

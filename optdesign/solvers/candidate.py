@@ -94,6 +94,23 @@ def method_extras(prior: Any, crit: Any) -> dict[str, Any]:
     return extras
 
 
+def _jacobian_of(model: Any) -> Any:
+    """The model's batched weighted Jacobian, with the exact derivatives of the per-pose
+    kernels attached for the box searches (:func:`optdesign.candidates.box.fd_blocks`) when
+    CasADi can build them for this model."""
+    from .nlp.pose_kernels import pose_derivatives
+
+    pd = pose_derivatives(model)
+    if pd is None:
+        return model.weighted_jacobian
+
+    def jac(q: Any) -> Any:
+        return model.weighted_jacobian(q)
+
+    jac.derivatives = pd  # type: ignore[attr-defined]
+    return jac
+
+
 def box_design(model: Any, k: int, crit: Any, st: CandidateSettings, rng: np.random.Generator,
                pipeline: str, prior: Any = None, where: str = "design") -> tuple[Any, str]:
     """The candidate pipeline over the model's joint box (or its cell's feasible poses).
@@ -107,7 +124,7 @@ def box_design(model: Any, k: int, crit: Any, st: CandidateSettings, rng: np.ran
     if cand_q is None:
         cand_q = make_candidates(model, st.n_candidates, st.kinds, rng, feasible=feasible).q
     lo, hi = joint_box(model)
-    out = design_in_box(model.weighted_jacobian, lo, hi, np.array(cand_q),
+    out = design_in_box(_jacobian_of(model), lo, hi, np.array(cand_q),
                         np.asarray(model.weighted_jacobian(cand_q), dtype=float), k, crit,
                         np.asarray(model.param_scales, dtype=float), st, rng, pipeline,
                         prior=prior, feasible=feasible, periodic=_periodic_in(model, lo, hi),

@@ -85,12 +85,13 @@ def _stages(path: Path) -> tuple[tuple[Path, str], ...]:
 
 
 def kernels(model: KinematicModel, functions: Sequence[Any], now: bool = False,
-            path: Path | None = None) -> tuple[list[Any], str | None]:
+            path: Path | None = None, build: bool = True) -> tuple[list[Any], str | None]:
     """The compiled forms of ``functions`` (CasADi functions of one pose), or the functions
     themselves; (functions, the stage compiled: :data:`FINAL`, :data:`QUICK` or None). Starts
     a background build when none exists; ``now``: its quick first stage (``-O0``) is built
     here first, for a caller about to spend more than that in the virtual machine (a screened
-    search: thousands of evaluations). ``path``: :func:`library_path` when known."""
+    search: thousands of evaluations). ``path``: :func:`library_path` when known; ``build``:
+    whether a missing library may be built at all."""
     functions = list(functions)
     if _compiler() is None:
         return functions, None
@@ -103,7 +104,7 @@ def kernels(model: KinematicModel, functions: Sequence[Any], now: bool = False,
                 loaded = _load(lib, functions)
                 if loaded is not None:
                     return loaded, stage
-        if tries == 0:
+        if tries == 0 and build:
             _start_build(path, functions, now)
             if not now:
                 break

@@ -22,13 +22,12 @@ from ...criteria.derivatives import (CriterionDerivatives, HessianContraction,
                                      criterion_derivatives)
 from ...models import KinematicModel
 from .compiled import kernels, kernels_ready, library_path
+from .pose_kernels import KERNEL_NAMES, mapped, pose_functions
 
 __all__ = ["Engine", "get_engine", "clear_engines", "ShapeCache", "KERNEL_NAMES"]
 
 Array = NDArray[np.float64]
 
-#: The per-pose functions of an engine: J; J and dJ/dq; the Hessian contraction.
-KERNEL_NAMES = ("pose_jacobian", "pose_jacobians", "pose_hessian")
 
 
 class ShapeCache:
@@ -78,43 +77,20 @@ class Engine:
 
     def __init__(self, model: KinematicModel, m: int, criterion: Criterion,
                  prior: Array | None = None, compile_now: bool = False) -> None:
-        import casadi as ca
-
         self.model, self.m, self.criterion = model, m, criterion
         n, r, p = model.n_joints, model.n_meas, model.n_params
         self.n, self.r, self.p = n, r, p
-        q = ca.SX.sym("q", n)
-        # J row-major per pose (vec of J^T): the mapped outputs are then (m, r, p) and
-        # (m, n, r, p) arrays as they are, no transposed copies per call.
-        vj = ca.vec(model.symbolic_weighted_jacobian(q).T)
-        dj = ca.jacobian(vj, q)
-        # Only the contraction of d2J/dq2 with one (r, p) matrix per pose enters the Hessian
-        # (criteria.derivatives): CasADi's Hessian of <J(q), C> is ~4x cheaper than d2J itself.
-        c = ca.SX.sym("c", r * p)
-        hc = ca.hessian(ca.dot(vj, c), q)[0]
         # Column-major (n, m) input == row-major (m, n) plan, so x is passed as is; the
         # mapped functions write straight into numpy arrays through CasADi buffers.
         self._x = np.zeros(n * m)
         self._c = np.zeros(r * p * m)
-        self._maps = []
-        f_j, f_jd, f_h = KERNEL_NAMES
-        pose_fns = [ca.Function(f_j, [q], [ca.densify(vj)]),
-                    ca.Function(f_jd, [q], [ca.densify(vj), ca.densify(ca.vec(dj))]),
-                    ca.Function(f_h, [q, c], [ca.densify(ca.vec(hc))])]
-        # The same functions compiled, when an earlier run built them (.compiled).
+        # The per-pose functions, compiled when an earlier run built them (.compiled).
         self.kernel_names = KERNEL_NAMES
         self.library = library_path(model, KERNEL_NAMES)
-        pose_fns, self.kernel_stage = kernels(model, pose_fns, now=compile_now, path=self.library)
+        pose_fns, self.kernel_stage = kernels(model, pose_functions(model), now=compile_now,
+                                              path=self.library)
         self.compiled = self.kernel_stage is not None
-        for f in pose_fns:
-            fm = f.map(m)
-            buf, ev = fm.buffer()
-            outs = [np.zeros(fm.nnz_out(i)) for i in range(fm.n_out())]
-            for i, arg in enumerate((self._x, self._c)[:fm.n_in()]):
-                buf.set_arg(i, memoryview(arg))
-            for i, o in enumerate(outs):
-                buf.set_res(i, memoryview(o))
-            self._maps.append((fm, buf, ev, outs))
+        self._maps = [mapped(f, m, (self._x, self._c)) for f in pose_fns]
         self.scale = np.ones(p)
         ref = model.random_poses(m, np.random.default_rng(0)).reshape(-1)
         J, _ = self.jacobians(ref, derivatives=False)
