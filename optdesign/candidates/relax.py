@@ -107,7 +107,7 @@ def _newton_barrier(B: Array, w0: Array, crit: Criterion, scales: Array, tol: fl
     """
     from scipy.linalg import cho_factor, cho_solve
 
-    from .swap_kernels import weight_sandwich
+    from .swap_kernels import whitened_weight
 
     a, r, p = B.shape
     d_crit = crit.name == "D"
@@ -148,15 +148,18 @@ def _newton_barrier(B: Array, w0: Array, crit: Criterion, scales: Array, tol: fl
             H = Cv @ Cv.T
             ref = float(p) if prior is None else float(sens @ w)          # = p - trace(N^-1 P)
         else:
-            Minv = Li.T @ Li
             sens = fscale * crit.sensitivity(B, Li, scales)
             grad = -sens
-            # <B_i M^-1 B_j^T, B_i G B_j^T>_F = trace(A_i M^-1 A_j G) = sum_kl (A_i M^-1)_kl (G A_j)_kl.
-            Pv = np.matmul(B.transpose(0, 2, 1), B @ Minv).reshape(a, p * p)        # A_i M^-1
-            Wm = weight_sandwich(crit, Minv, scales)
-            Qv = np.matmul((B @ Wm).transpose(0, 2, 1), B).reshape(a, p * p)        # G A_j
-            H = 2.0 * fscale * (Pv @ Qv.T)
-            H = 0.5 * (H + H.T)
+            # <B_i M^-1 B_j^T, B_i G B_j^T>_F = trace(A_i M^-1 A_j G). With M^-1 = T T^T and
+            # G = T diag(lam) T^T (T = L^-T U, U diagonalising K = L^-1 W L^-T), it is
+            # trace(C_i C_j diag(lam)) with the symmetric C_i = T^T A_i T: the product of the
+            # upper triangles weighted by lam_k + lam_l (lam_k on the diagonal), as for D.
+            lam, U = np.linalg.eigh(whitened_weight(crit, Li, scales))
+            X3 = (Bf @ (Li.T @ U)).reshape(a, r, p)
+            Cv = np.matmul(X3.transpose(0, 2, 1), X3)[:, iu[0], iu[1]]
+            lam = np.maximum(lam, 0.0)                        # W is positive semi-definite
+            Cv *= np.sqrt(np.where(iu[0] == iu[1], lam[iu[0]], lam[iu[0]] + lam[iu[1]]))
+            H = (2.0 * fscale) * (Cv @ Cv.T)
             ref = float(sens @ w)                             # = f(w) without a prior
         gF = grad - mu / w
         Kmat = H + np.diag(mu / w ** 2)

@@ -15,7 +15,8 @@ from numpy.typing import NDArray
 from ..criteria import PIVOT_TOL, Criterion, LinearCriterion
 from ..criteria.linalg import cholesky_or_none, tri_inv
 
-__all__ = ["swap_scores", "d_swap_side", "addition_gain", "inverse", "weight_sandwich", "polish_objective"]
+__all__ = ["swap_scores", "d_swap_side", "addition_gain", "inverse", "weight_sandwich", "whitened_weight",
+           "polish_objective"]
 
 Array = NDArray[np.float64]
 
@@ -31,6 +32,14 @@ def weight_sandwich(crit: Criterion, Minv: Array, scales: Array) -> Array:
         return Minv @ (scales[:, None] ** 2 * Minv)
     assert isinstance(crit, LinearCriterion)
     return Minv @ crit.W @ Minv
+
+
+def whitened_weight(crit: Criterion, Li: Array, scales: Array) -> Array:
+    """``K = L^-1 W L^-T`` of a linear criterion (``M = L L^T``, ``Li = L^-1``), symmetric:
+    ``G = M^-1 W M^-1 = L^-T K L^-1``."""
+    LW = Li * scales[None, :] if getattr(crit, "W", None) is None else None
+    K = LW @ LW.T if LW is not None else Li @ crit.W @ Li.T  # type: ignore[attr-defined]
+    return 0.5 * (K + K.T)
 
 
 def polish_objective(crit: Criterion, L: Array, Minv: Array, M: Array, scales: Array,
