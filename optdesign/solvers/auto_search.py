@@ -55,13 +55,16 @@ RESTART_ITER = 40
 #: IPOPT polishes of the best screened plans, per stage.
 POLISH_PER_STAGE = 2
 #: Candidate options of the relaxation that certifies the bound, by effort: one round of
-#: moving the support (the cheap part of the box refinement, KW gap ~1e-3) by default; the
-#: relax defaults (KW gap 1e-4) at the highest.
+#: moving the support (the cheap part of the box refinement, KW gap ~1e-3) by default; at
+#: the highest, rounds until a KW gap of 3e-5 over the box (at most 12: UR5, Puma 560 and
+#: IRB 120 end at 2e-5 - 1e-4 in 10-20 s), so that the bound is within 1e-4 of the
+#: approximate optimum. Below the highest effort that one is computed in the background
+#: for the runs after (:func:`tighten`).
 BOUND_OPTIONS: tuple[dict[str, Any], ...] = (
     {"box_rounds": 1, "n_candidates": 500, "box_starts": 4, "starts": 1},
     {"box_rounds": 1, "n_candidates": 1000, "starts": 1},
     {"box_rounds": 2, "starts": 1},
-    {"starts": 1})
+    {"starts": 1, "kw_gap": 3e-5, "box_rounds": 12})
 
 
 @dataclass(frozen=True)
