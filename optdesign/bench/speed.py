@@ -112,10 +112,15 @@ def _timed(ctx: Context, model: Any, row: tuple) -> dict[str, Any]:
     return r
 
 
+#: Later runs of a row (one with --quick); the median time is reported (the first run happens once).
+LATER_RUNS = 3
+
+
 def _auto_row(ctx: Context, row: tuple) -> dict[str, Any]:
-    """Run auto for one row twice: as the first run on this machine (empty disk cache, nothing
-    in memory) and as a later run (a new process's view: the bounds and the compiled kernels the
-    first run stored, its background tight bound included; nothing in memory). The raw figures; the references are compared in
+    """Run auto for one row as the first run on this machine (empty disk cache, nothing in
+    memory), then :data:`LATER_RUNS` times as a later run (a new process's view: the bounds and
+    the compiled kernels the first run stored, its background tight bound included; nothing in
+    memory), reporting the later runs' median time. The raw figures; the references are compared in
     :func:`score_row`."""
     from . import clear_memory_caches, fresh_caches
     from ..solvers import relax_cache
@@ -127,11 +132,17 @@ def _auto_row(ctx: Context, row: tuple) -> dict[str, Any]:
         first = _timed(ctx, model, row)
         compiled.wait()
         relax_cache.wait()            # the tight bound the first run computes in the background
-        clear_memory_caches()
-        r = _timed(ctx, model, row)
-    same = first["q"] is not None and r["q"] is not None and np.array_equal(first["q"], r["q"])
+        later = []
+        for _ in range(1 if ctx.quick else LATER_RUNS):   # repeatable: the median, as the baseline
+            clear_memory_caches()
+            later.append(_timed(ctx, model, row))
+    times = sorted(x["time_s"] for x in later)
+    r = {**later[0], "time_s": float(np.median(times))}
+    same = all(first["q"] is not None and x["q"] is not None and np.array_equal(first["q"], x["q"])
+               for x in later)
     b = r.get("bounds")
-    ctx.log(f"  speed: {label} {k}: first run {first['time_s']:.2f} s, later run {r['time_s']:.2f} s")
+    ctx.log(f"  speed: {label} {k}: first run {first['time_s']:.2f} s, later run {r['time_s']:.2f} s "
+            f"(median of {', '.join(f'{t:.2f}' for t in times)})")
     return {"row": label, "robot": robot, "criterion": crit, "poses": k, "options": opts, "target": target,
             "p": model.n_params, "status": r["status"], "time_s": r["time_s"], "time_x": ctx.ratio(r["time_s"]),
             "first_time_s": first["time_s"], "first_time_x": ctx.ratio(first["time_s"]),
@@ -208,9 +219,9 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
     lines.append("First run: the first call on this machine (empty disk cache: it computes the robot's "
                  "bound, starts compiling its kernels, which it uses once ready, and starts the tight "
                  "bound in the background). Later run: any call after it, at any pose count (a new "
-                 "process: the bounds and the compiled kernels read from the disk cache); the bound "
-                 "column is the later run's. Times in s and as multiples of the baseline; same plan: "
-                 "whether both runs returned the same poses.")
+                 "process: the bounds and the compiled kernels read from the disk cache), the median "
+                 f"time of {LATER_RUNS}; the bound column is the later run's. Times in s and as "
+                 "multiples of the baseline; same plan: whether every run returned the same poses.")
     lines.append("")
     lines.append(md_table(["case", "poses", "status", "of best known", "first run (s)", "first (x baseline)",
                            "later run (s)", "later (x baseline)", "same plan",
