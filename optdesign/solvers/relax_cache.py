@@ -31,6 +31,7 @@ import shutil
 import subprocess
 import sys
 import time
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -52,6 +53,8 @@ _VERSION = 1
 _MEMORY: dict[str, "Relaxation"] = {}
 #: A background computation younger than this (seconds) is taken to be still running.
 _BUILD_STALE_S = 900.0
+#: Longest wait (s) for a relaxation computed beside the search; then it is computed here.
+_WAIT_S = 900.0
 #: Background computations this process started: cache key -> its process.
 _BUILDS: dict[str, subprocess.Popen] = {}
 
@@ -139,7 +142,9 @@ def _spare_core() -> bool:
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         cores = os.cpu_count() or 1
-    return (cores >= 2 and "fork" in mp.get_all_start_methods()
+    # Linux only: fork is the start method there, and its BLAS (OpenBLAS) is fork-safe; on
+    # macOS a forked child of a process that used system frameworks may crash.
+    return (cores >= 2 and sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods()
             and not mp.current_process().daemon)
 
 
@@ -173,7 +178,13 @@ class PendingRelaxation:
             try:
                 self._proc = fork.Process(target=_alongside_main, args=(child, *self._args),
                                           daemon=True, name="optdesign-relaxation")
-                self._proc.start()
+                with warnings.catch_warnings():
+                    # Python >= 3.12 warns on any fork of a process with threads; the threads
+                    # here are BLAS pools, which OpenBLAS shuts down and restarts around a fork
+                    # (pthread_atfork), and the child runs only this package's numerics. A
+                    # child that hung anyway is given up after _WAIT_S (result()).
+                    warnings.filterwarnings("ignore", r".*multi-threaded.*fork", DeprecationWarning)
+                    self._proc.start()
             except OSError:                     # no process to be had: computed when asked
                 self._proc = None
             finally:
@@ -191,7 +202,7 @@ class PendingRelaxation:
         got = None
         if self._proc is not None:
             try:
-                got = self._conn.recv()
+                got = self._conn.recv() if self._conn.poll(_WAIT_S) else None
             except (EOFError, OSError):         # the process died: compute it here
                 got = None
             finally:

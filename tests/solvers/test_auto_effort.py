@@ -216,3 +216,21 @@ def test_auto_gives_the_same_plan_with_the_bound_alongside_or_before(arm, monkey
     for q, b in plans[1:]:
         np.testing.assert_array_equal(q, plans[0][0])
         assert b == plans[0][1]
+
+
+def test_a_child_that_never_answers_is_given_up(arm, monkeypatch) -> None:  # noqa: ANN001
+    """A forked computation that hangs (a deadlocked child) costs at most the wait limit: the
+    relaxation is then computed here, the child is stopped."""
+    import time
+
+    relax_cache.clear_cache()
+    here, _ = relax_cache.relaxation_design(*_relaxation(arm))
+    relax_cache.clear_cache()
+    monkeypatch.setattr(relax_cache, "_spare_core", lambda: True)
+    monkeypatch.setattr(relax_cache, "_WAIT_S", 0.5)
+    monkeypatch.setattr(relax_cache, "_alongside_main", lambda conn, *a: time.sleep(60))
+    pending = relax_cache.relaxation_alongside(*_relaxation(arm))
+    proc = pending._proc
+    got, cached = pending.result()
+    assert cached is False and got.bounds_k0 == here.bounds_k0
+    assert not proc.is_alive()
