@@ -210,6 +210,7 @@ def try_pattern(model: KinematicModel, poses: int | None, criterion: Criterion,
     if poses is None and count is not None:
         pseeds, _, _, _ = pattern_seeds(model, m)
     check_pose_count(model, m, prior)
+    pseeds = initial_seeds(settings.initial, model, m, _WHERE) + list(pseeds)   # checked first
     effort = settings.effort
     effort = EFFORT_NAMES[effort] if isinstance(effort, str) else int(effort)
     # The screened search's bound starts now when no joint is narrow and no pattern may be
@@ -230,7 +231,6 @@ def try_pattern(model: KinematicModel, poses: int | None, criterion: Criterion,
     ctx = _Context(model, criterion, seed, settings, m, free, bool(narrow_joints(model, free).any()),
                    t_start, None if settings.max_time is None else t_start + float(settings.max_time),
                    prior, effort, None if budget is None else t_start + float(budget), pending)
-    pseeds = initial_seeds(settings.initial, model, m, _WHERE) + list(pseeds)
     bounds = None if prior is not None else model_bounds(model, m)
     search = Search(bounds, criterion.bound_of(bounds) is not None, np.random.default_rng(seed),
                     pending=tuple(pseeds), seeds=tuple(pseeds))
