@@ -17,7 +17,7 @@ robot in a detached background process (:func:`start_background`) into the disk 
 :func:`cached_relaxation` finds it for the runs that follow.
 
 :func:`relaxation_alongside` starts the relaxation a run needs on a spare core (a forked
-process, when the machine has two or more cores for this process and ``fork`` exists), so that
+process on Linux, when this process has two or more cores), so that
 a first run on a robot computes its bound while it searches instead of before; the same
 function, the same seed, the same numbers, in the time of the longer of the two.
 """
