@@ -117,7 +117,7 @@ def test_an_engine_moves_to_the_kernels_once_they_are_built(arm, folder) -> None
 @needs_cc
 def test_compile_now_builds_the_quick_stage_first(arm, folder) -> None:  # noqa: ANN001
     """A screened search asks for the kernels now: the engine is compiled from its first call
-    (the -O0 stage built before it returns), the -O1 stage follows in the background, and
+    (the -O0 stage built before it returns), the -O2 stage follows in the background, and
     both give the virtual machine's figures."""
     import os
 
@@ -128,7 +128,7 @@ def test_compile_now_builds_the_quick_stage_first(arm, folder) -> None:  # noqa:
     assert eng.compiled and eng.kernel_stage == compiled.QUICK
     assert [p.name for p in folder.glob("kernels-*.so")] == [compiled.quick_path(eng.library).name]
     procs = list(compiled._BUILDS.values())
-    assert len(procs) == 1                              # the -O1 stage, in the background
+    assert len(procs) == 1                              # the -O2 stage, in the background
     # in a process group of its own (a Ctrl-C in the terminal does not reach it), in the same
     # session (so that its nice value is honoured under autogroup scheduling)
     if procs[0].poll() is None:

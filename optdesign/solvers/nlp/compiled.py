@@ -2,7 +2,7 @@
 
 The engine (:mod:`.engine`) evaluates, for every pose, the weighted Jacobian, its first
 derivatives and a contraction of its second derivatives through CasADi functions, which
-CasADi's virtual machine runs. The same functions generated as C and compiled (``cc -O1``)
+CasADi's virtual machine runs. The same functions generated as C and compiled (``cc -O2``)
 give the same numbers to the last bit and run 7-17x faster (UR5 and IRB 120, 12-40 poses),
 which is most of a screening run of ``auto`` and a good part of an IPOPT iteration.
 
@@ -11,7 +11,7 @@ cache (:mod:`optdesign.formats.cache`): a run uses the library an earlier run bu
 otherwise starts the build and uses the virtual machine until the build's first stage
 (``-O0``, about half a second) is ready, when :func:`~.engine.get_engine` moves to it (a
 screened search, which evaluates the kernels thousands of times, waits for that stage
-instead); the second stage (``-O1``) replaces it for the runs that follow. A
+instead); the second stage (``-O2``) replaces it for the runs that follow. A
 library is checked against the virtual machine when it is loaded; one that disagrees (or
 does not load) is deleted and not used.
 
@@ -40,10 +40,11 @@ __all__ = ["COMPILE_ENV", "FINAL", "QUICK", "kernels", "kernels_ready", "wait", 
 
 #: The environment variable that turns compiling off (``0``, ``off``, ``no``, ``false``).
 COMPILE_ENV = "OPTDESIGN_COMPILE"
-#: The stages of a build: the quick ``-O0`` library, then the final ``-O1`` one.
-QUICK, FINAL = "-O0", "-O1"
+#: The stages of a build: the quick ``-O0`` library, then the final ``-O2`` one (its J and
+#: dJ/dq kernel ~20 % faster than at ``-O1`` on UR5 and IRB 120, the same numbers to the bit).
+QUICK, FINAL = "-O0", "-O2"
 #: Version of the generated kernels: bump when the engine's functions change.
-_VERSION = 2
+_VERSION = 3
 #: A build younger than this (seconds) is taken to be still running in another process.
 _BUILD_STALE_S = 300.0
 #: Longest wait (seconds) for a build's quick stage asked for now (about a second is usual).
@@ -63,7 +64,7 @@ def _compiler() -> str | None:
 
 def library_path(model: KinematicModel, names: Sequence[str]) -> Path | None:
     """Where the compiled kernels of ``model`` live (None: the disk cache is off): the
-    ``-O1`` library; the quick ``-O0`` one, until it is built, is :func:`quick_path` of it."""
+    ``-O2`` library; the quick ``-O0`` one, until it is built, is :func:`quick_path` of it."""
     folder = cache.cache_dir()
     if folder is None:
         return None
@@ -148,7 +149,7 @@ def _load(path: Path, functions: list[Any]) -> list[Any] | None:
 
 def _start_build(path: Path, functions: list[Any], now: bool = False) -> None:
     """Generate the C source and compile it in a detached background process (``now``: its
-    ``-O0`` stage here, the ``-O1`` one in the background)."""
+    ``-O0`` stage here, the ``-O2`` one in the background)."""
     import casadi as ca
 
     proc = _BUILDS.get(path)
@@ -181,13 +182,13 @@ def _start_build(path: Path, functions: list[Any], now: bool = False) -> None:
     src, tmp = path.parent / f"{stem}.c", path.parent / f"{stem}.so"
     q = shlex.quote
     # Two builds: -O0 is ready in about half a second (7x the virtual machine), in time for
-    # the run that started it; -O1 (17x) then replaces it for the runs after.
+    # the run that started it; -O2 (~20x) then replaces it for the runs after.
     cc, tmp0, fast = _compiler(), path.parent / f"{stem}_0.so", quick_path(path)
     quick = f"{cc} -O0 -shared -fPIC -o {q(str(tmp0))} {q(str(src))} && mv -f {q(str(tmp0))} {q(str(fast))}; "
     if now and _run_now(quick, tmp0) and fast.is_file():
         quick = ""
     # The quick library goes once the final one is there (a process using it keeps its copy).
-    cmd = (quick + f"{cc} -O1 -shared -fPIC -o {q(str(tmp))} {q(str(src))} && mv -f {q(str(tmp))} {q(str(path))}"
+    cmd = (quick + f"{cc} {FINAL} -shared -fPIC -o {q(str(tmp))} {q(str(src))} && mv -f {q(str(tmp))} {q(str(path))}"
            f" && rm -f {q(str(fast))}; rm -f {q(str(src))} {q(str(tmp))} {q(str(tmp0))} {q(str(marker))}")
     try:
         # A process group of its own (cache.BACKGROUND): a Ctrl-C in the terminal stops the
