@@ -60,7 +60,7 @@ from .feasibility import feasible_rows, random_start
 from .nlp.engine import get_engine
 from .nlp.runs import Start
 from .auto_search import (EFFORT_NAMES, STAGES, Search, _Context, certify, polish_seeds,
-                          screenable, screened_search, screens, start_bound, tighten)
+                          refine, screenable, screened_search, screens, start_bound, tighten)
 from .seeds import (call_method, check_pose_count, default_pose_count, initial_seeds, method_seeds,
                     narrow_joints, pattern_seeds, wide_joint_variants)
 
@@ -87,7 +87,8 @@ class AutoSettings(Settings):
         (random starts, then restarts from perturbed winners, screened by L-BFGS-B, the best
         polished by IPOPT), and the relaxation that certifies the bound is refined as
         :data:`BOUND_OPTIONS` says (a looser bound is stated with its KW gap). Under Rule 2:
-        the default number of wide-joint variants (0, 1, 2, 4).
+        the default number of wide-joint variants (0, 1, 2, 4), and the same stages after
+        the candidate methods, their best plan the first seed (:func:`~.auto_search.refine`).
     n_variants : int, optional
         Per seed, NLP starts that keep the seed's narrow joints (range < pi) and redraw its
         wide ones: see :func:`~optdesign.solvers.seeds.wide_joint_variants` (default by
@@ -416,4 +417,4 @@ class AutoMethod(Method):
         search = run_candidate_methods(ctx, search)
         search = polish_seeds(ctx, search, () if search.done else search.pending)
         search = random_restarts(ctx, replace(search, pending=()))
-        return pick_winner(ctx, search)
+        return pick_winner(ctx, refine(ctx, search))

@@ -36,7 +36,7 @@ from .screen import Screened, perturbed, screen
 from .seeds import wide_joint_variants
 
 __all__ = ["EFFORT_NAMES", "STAGES", "BOUND_OPTIONS", "Search", "polish_seeds", "screens",
-           "screenable", "start_bound", "certify", "screened_search", "tighten"]
+           "screenable", "start_bound", "certify", "screened_search", "tighten", "refine"]
 
 Seed = tuple[str, np.ndarray]
 #: The candidate methods auto runs by default (the screened search replaces them).
@@ -211,6 +211,20 @@ def tighten(ctx: _Context, search: Search) -> Search:
     return replace(search, bounds=bounds).with_sub(
         "relax_tight", {"seconds": 0.0, "error": None, "status": CONVERGED, "cached": True,
                         "kw_gap": rel.kw_gap})
+
+
+def refine(ctx: _Context, search: Search) -> Search:
+    """The screened search's stages after the candidate methods (arms with narrow joints,
+    where it does not replace them): random starts and restarts from perturbed winners, the
+    methods' and patterns' plans entering as its first seeds, so that more effort visits more
+    basins. Not with a measuring cell (the local searches do not see its
+    constraints). The search so far is unchanged; what it adds can only win."""
+    if (not search.seeds or search.done or search.stopped or ctx.capped()
+            or getattr(ctx.model, "cell", None) is not None):
+        return search
+    # The methods' plans (the same at every effort), not the NLP's best (which depends on the
+    # effort's variants): a higher effort then repeats this work and adds to it.
+    return screened_search(ctx, replace(search, pending=search.seeds))
 
 
 def _best_unpolished(pool: list[Screened], polished: set[str], n: int, criterion: Criterion

@@ -78,8 +78,10 @@ def test_order_cross_criterion_and_candidate_sets(tight: PlanarModel, criterion:
     assert [o for n, _, o in calls.log if n == "relax"] == [{"polish": False, "starts": 4}]
     # The result is at least as good as every plan handed out, and NLP-polished.
     assert all(_value(tight, res.plan.q, criterion) >= _value(tight, q, criterion) for q in calls.plans)
-    assert res.info["winner"]["method"] == "nlp"
-    assert res.info["sub_methods"]["nlp"]["n_runs"] >= 2
+    # the winner is an IPOPT polish, or a plan of the screened stages that follow the methods
+    # (refine): a local optimum of its own, kept when IPOPT's polish of it ends lower
+    assert res.info["winner"]["method"] == "nlp" or res.info["winner"]["method"].endswith("~lbfgs")
+    assert res.info["sub_methods"]["nlp"]["n_runs"] >= 2 and "screen" in res.info["sub_methods"]
 
 
 def test_options_rejected_by_a_method_are_reported_not_retried(tight: PlanarModel,
@@ -92,7 +94,8 @@ def test_options_rejected_by_a_method_are_reported_not_retried(tight: PlanarMode
         ("exchange", {"candidates": ("vertices",), "starts": 2}),
         ("relax", {"polish": False, "starts": 4})]
     assert res.info["sub_methods"]["relax"]["error"].startswith("InvalidInputError")
-    assert res.plan is not None and res.info["winner"]["method"] == "nlp"
+    assert res.plan is not None and (res.info["winner"]["method"] == "nlp"
+                                     or res.info["winner"]["method"].endswith("~lbfgs"))
 
 
 def test_time_budget_skips_further_methods(tight: PlanarModel, monkeypatch: pytest.MonkeyPatch) -> None:

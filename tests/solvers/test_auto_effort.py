@@ -234,3 +234,20 @@ def test_a_child_that_never_answers_is_given_up(arm, monkeypatch) -> None:  # no
     got, cached = pending.result()
     assert cached is False and got.bounds_k0 == here.bounds_k0
     assert not proc.is_alive()
+
+
+def test_under_rule_2_more_effort_searches_more_and_is_never_worse() -> None:
+    """Narrow joints (the ladder's paper arm, every range x0.3): after the candidate methods the
+    screened stages run from their plans, as many as the effort says; a higher effort repeats
+    the lower one's work and adds to it, so its plan is never worse."""
+    from optdesign.bench.speed import load_model
+
+    model = load_model("paper-x0.3")
+    values, runs = [], []
+    for effort in (0, 1, 2):
+        r = optdesign.design(model, poses=12, method="auto", criterion="A", seed=0, effort=effort)
+        M = C.information_matrix(model.weighted_jacobian(r.plan.q))
+        values.append(C.A.value(M, model.param_scales))
+        runs.append(r.info["sub_methods"]["screen"]["n_runs"])
+    assert runs[0] < runs[1] < runs[2]
+    assert values[1] <= values[0] * (1 + 1e-12) and values[2] <= values[1] * (1 + 1e-12)
