@@ -303,3 +303,26 @@ def test_fewest_poses_sweep_shows_the_rms_task_error_of_a_std_target(two_dof):
     rho = position_error_rms(two_dof, np.linalg.inv(M), task)
     last = {s.poses: s for s in res.sweep}[res.poses]
     assert last.figures["rms_m"] == pytest.approx(float(np.sqrt(np.mean(rho ** 2))), rel=1e-9)
+
+
+def test_the_screened_stages_after_the_methods_search_the_total_information(monkeypatch):
+    """With measured poses the screened stages that follow the candidate methods (auto's
+    refine) optimise M0 + M(new): their engine carries the prior."""
+    from optdesign.solvers import auto_search
+
+    seen = []
+    real = auto_search.get_engine
+
+    def spy(model, m, crit, prior=None, **kw):  # noqa: ANN001, ANN003
+        seen.append(prior)
+        return real(model, m, crit, prior, **kw)
+
+    monkeypatch.setattr(auto_search, "get_engine", spy)
+    from optdesign.bench.speed import load_model
+
+    model = load_model("paper-x0.3")              # narrow joints: the candidate methods run
+    meas = model.random_poses(4, np.random.default_rng(7))
+    M0 = C.information_matrix(model.weighted_jacobian(meas))
+    res = optdesign.design(model, 8, method="auto", measured=meas, seed=0, effort=0)
+    assert "screen" in res.info["sub_methods"] and seen
+    assert all(p is not None and np.allclose(p, M0) for p in seen)

@@ -271,7 +271,7 @@ def screened_search(ctx: _Context, search: Search) -> Search:
     first local search always runs); the result then says ``user_limit``.
     """
     model, m, crit = ctx.model, ctx.m, ctx.criterion
-    eng = get_engine(model, m, crit, compile_now=True)
+    eng = get_engine(model, m, crit, ctx.prior, compile_now=True)   # refine runs it with a prior
     streams = np.random.SeedSequence(ctx.seed).spawn(len(STAGES))
     pool: list[Screened] = []
     chains: list[Screened] = []
