@@ -13,7 +13,7 @@ public: once per process it is checked against ``minimize`` on a small bounded p
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,13 +40,11 @@ class LbfgsbResult:
     status: int
 
 
-def _bound_arrays(bounds: Sequence[tuple[float | None, float | None]] | None, n: int
-                  ) -> tuple[Array, Array]:
-    if bounds is None:
-        return np.full(n, -np.inf), np.full(n, np.inf)
-    b = np.array([(-np.inf if lo is None else lo, np.inf if hi is None else hi) for lo, hi in bounds],
-                 dtype=float).reshape(n, 2)
-    return b[:, 0], b[:, 1]
+def _limits(lower: Array | None, upper: Array | None, n: int) -> tuple[Array, Array]:
+    """Lower and upper limits as (n,) float arrays, infinite where there is none."""
+    lo = np.full(n, -np.inf) if lower is None else np.broadcast_to(np.asarray(lower, dtype=float), (n,))
+    hi = np.full(n, np.inf) if upper is None else np.broadcast_to(np.asarray(upper, dtype=float), (n,))
+    return lo, hi
 
 
 def _direct(fun: Objective, x0: Array, lo: Array, hi: Array, maxiter: int, maxfun: int,
@@ -90,12 +88,11 @@ def _direct(fun: Objective, x0: Array, lo: Array, hi: Array, maxiter: int, maxfu
     return LbfgsbResult(x, f, nit, nfev, status)
 
 
-def _via_minimize(fun: Objective, x0: Array, bounds: Sequence[tuple[float | None, float | None]] | None,
-                  maxiter: int, maxfun: int, ftol: float, gtol: float, maxcor: int, maxls: int
-                  ) -> LbfgsbResult:
-    from scipy.optimize import minimize
+def _via_minimize(fun: Objective, x0: Array, lo: Array, hi: Array, maxiter: int, maxfun: int,
+                  ftol: float, gtol: float, maxcor: int, maxls: int) -> LbfgsbResult:
+    from scipy.optimize import Bounds, minimize
 
-    res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds,
+    res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=Bounds(lo, hi),
                    options={"maxiter": maxiter, "maxfun": maxfun, "ftol": ftol, "gtol": gtol,
                             "maxcor": maxcor, "maxls": maxls})
     return LbfgsbResult(np.asarray(res.x, dtype=float), float(res.fun), int(res.nit), int(res.nfev),
@@ -114,32 +111,31 @@ def _check_direct() -> bool:
         return f, g
 
     x0 = np.array([-1.2, 1.0, 0.3, -0.5, 2.0])
-    bounds = [(-2.0, 2.0), (None, 1.5), (-1.0, None), (None, None), (0.5, 0.9)]
+    inf = np.inf
+    lo, hi = np.array([-2.0, -inf, -1.0, -inf, 0.5]), np.array([2.0, 1.5, inf, inf, 0.9])
     args = (60, 15000, 2.220446049250313e-09, 1e-7, 10, 20)
     try:
-        lo, hi = _bound_arrays(bounds, x0.size)
         a = _direct(rosen, x0, lo, hi, *args)
     except Exception:  # noqa: BLE001 - another scipy's routine: use minimize
         return False
-    b = _via_minimize(rosen, x0, bounds, *args)
+    b = _via_minimize(rosen, x0, lo, hi, *args)
     return bool(np.array_equal(a.x, b.x) and a.fun == b.fun and a.nit == b.nit and a.status == b.status)
 
 
-def lbfgsb(fun: Objective, x0: Array, bounds: Sequence[tuple[float | None, float | None]] | None = None,
+def lbfgsb(fun: Objective, x0: Array, lower: Array | None = None, upper: Array | None = None,
            *, maxiter: int = 15000, maxfun: int = 15000, ftol: float = 2.220446049250313e-09,
            gtol: float = 1e-5, maxcor: int = 10, maxls: int = 20) -> LbfgsbResult:
-    """Minimise ``fun`` (x -> (value, gradient)) from ``x0`` within ``bounds`` by L-BFGS-B.
+    """Minimise ``fun`` (x -> (value, gradient)) from ``x0`` within ``lower <= x <= upper``
+    (arrays or scalars, infinite entries or None: no limit) by L-BFGS-B.
 
     Options and result are those of ``scipy.optimize.minimize(fun, x0, jac=True,
-    method="L-BFGS-B", bounds=bounds, options=...)``, with the same iterates.
+    method="L-BFGS-B", bounds=Bounds(lower, upper), options=...)``, with the same iterates.
     """
     global _DIRECT_OK
     x0 = np.asarray(x0, dtype=float).reshape(-1)
+    lo, hi = _limits(lower, upper, x0.size)
     if _DIRECT_OK is None:
         _DIRECT_OK = _check_direct()
-    if _DIRECT_OK:
-        lo, hi = _bound_arrays(bounds, x0.size)
-        return _direct(fun, x0, lo, hi, int(maxiter), int(maxfun), float(ftol), float(gtol),
-                       int(maxcor), int(maxls))
-    return _via_minimize(fun, x0, bounds, int(maxiter), int(maxfun), float(ftol), float(gtol),
-                         int(maxcor), int(maxls))
+    run = _direct if _DIRECT_OK else _via_minimize
+    return run(fun, x0, lo, hi, int(maxiter), int(maxfun), float(ftol), float(gtol), int(maxcor),
+               int(maxls))

@@ -37,7 +37,11 @@ def test_same_iterates_as_minimize(name, bounds, maxiter):
         calls.append(x.copy())
         return f(x)
 
-    got = lbfgsb(logged, x0, bounds, maxiter=maxiter, gtol=1e-9)
+    lo = hi = None
+    if bounds is not None:
+        lo = np.array([-np.inf if b[0] is None else b[0] for b in bounds])
+        hi = np.array([np.inf if b[1] is None else b[1] for b in bounds])
+    got = lbfgsb(logged, x0, lo, hi, maxiter=maxiter, gtol=1e-9)
     mine, calls = calls, []
     ref = minimize(logged, x0, jac=True, method="L-BFGS-B", bounds=bounds,
                    options={"maxiter": maxiter, "gtol": 1e-9})
@@ -46,8 +50,6 @@ def test_same_iterates_as_minimize(name, bounds, maxiter):
     # the objective saw the same points (minimize evaluates x0 once more up front, cached after)
     assert len(mine) >= 2 and all(np.array_equal(a, b) for a, b in zip(mine, calls))
     if bounds is not None:
-        lo = np.array([-np.inf if b[0] is None else b[0] for b in bounds])
-        hi = np.array([np.inf if b[1] is None else b[1] for b in bounds])
         assert np.all(got.x >= lo) and np.all(got.x <= hi)
     assert (got.status == 1) == (maxiter == 3)
 
@@ -58,7 +60,7 @@ def test_falls_back_to_minimize_when_the_routine_differs(monkeypatch):
     monkeypatch.setattr(_lbfgsb, "_direct", lambda *a, **k: (_ for _ in ()).throw(TypeError("x")))
     assert _lbfgsb._check_direct() is False
     f = _quartic(np.eye(5) * 2.0)
-    got = lbfgsb(f, np.ones(5), [(-1.0, 1.0)] * 5)
+    got = lbfgsb(f, np.ones(5), -1.0, 1.0)              # scalar limits broadcast
     ref = minimize(f, np.ones(5), jac=True, method="L-BFGS-B", bounds=[(-1.0, 1.0)] * 5)
     assert _lbfgsb._DIRECT_OK is False
     assert np.array_equal(got.x, ref.x) and got.nit == ref.nit

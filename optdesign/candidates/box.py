@@ -127,11 +127,6 @@ def search_limits(lower: Array, upper: Array, periodic: Array | None) -> tuple[A
     return np.where(per, -np.inf, lower), np.where(per, np.inf, upper)
 
 
-def _bounds_list(lo: Array, hi: Array) -> list[tuple[float | None, float | None]]:
-    return [(None if not np.isfinite(a) else float(a), None if not np.isfinite(b) else float(b))
-            for a, b in zip(lo, hi)]
-
-
 def box_max(jac: Callable[[Array], Array], lower: Array, upper: Array, T: Array, q0: Array,
              maxiter: int = 60, periodic: Array | None = None) -> tuple[Array, Array]:
     """Local maxima of ``s(q) = ||B(q) T||_F^2`` in the box from each start in q0 (L-BFGS-B).
@@ -164,7 +159,7 @@ def box_max(jac: Callable[[Array], Array], lower: Array, upper: Array, T: Array,
         vals, grad = each(x)
         return -float(vals.sum()), -grad.ravel()
 
-    res = lbfgsb(fun, q0.ravel(), _bounds_list(lo, hi), maxiter=maxiter * 2, ftol=1e-13, gtol=1e-7)
+    res = lbfgsb(fun, q0.ravel(), lo, hi, maxiter=maxiter * 2, ftol=1e-13, gtol=1e-7)
     x = np.clip(res.x, lo, hi).reshape(m, n)
     vals, grad = each(x.ravel())
     # Projected gradient per start: the joint stop (ftol on the sum) may leave one start
@@ -172,8 +167,8 @@ def box_max(jac: Callable[[Array], Array], lower: Array, upper: Array, T: Array,
     pg = np.where(((x <= lower) & (grad < 0)) | ((x >= upper) & (grad > 0)), 0.0, grad)
     bad = np.flatnonzero(np.max(np.abs(pg), axis=1) > 1e-5 * np.maximum(1.0, vals))
     for j in bad:
-        rj = lbfgsb(lambda y: (lambda v, g: (-float(v[0]), -g[0]))(*each(y)), x[j],
-                    _bounds_list(lower, upper), maxiter=maxiter)
+        rj = lbfgsb(lambda y: (lambda v, g: (-float(v[0]), -g[0]))(*each(y)), x[j], lower, upper,
+                    maxiter=maxiter)
         xj = np.clip(rj.x, lower, upper)
         vj = each(xj)[0][0]
         if vj > vals[j]:
@@ -230,7 +225,7 @@ def polish_in_box(jac: Callable[[Array], Array], lower: Array, upper: Array, q0:
         if not np.isfinite(a0):
             return q0
     f0 = fun(q0.ravel())[0]
-    res = lbfgsb(fun, q0.ravel(), _bounds_list(lo, hi), maxiter=maxiter, ftol=1e-15, gtol=gtol)
+    res = lbfgsb(fun, q0.ravel(), lo, hi, maxiter=maxiter, ftol=1e-15, gtol=gtol)
     x = np.clip(res.x, lo, hi)
     if not fun(x)[0] < f0:
         return q0

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from .. import criteria as C
 from ..criteria import Criterion
+from ..criteria.linalg import triangle_weights
 from .certificate import figures
 
 __all__ = ["RelaxOutcome", "relax", "relax_cvxpy", "information", "chol_inv", "kw_threshold"]
@@ -157,8 +158,7 @@ def _newton_barrier(B: Array, w0: Array, crit: Criterion, scales: Array, tol: fl
             lam, U = np.linalg.eigh(whitened_weight(crit, Li, scales))
             X3 = (Bf @ (Li.T @ U)).reshape(a, r, p)
             Cv = np.matmul(X3.transpose(0, 2, 1), X3)[:, iu[0], iu[1]]
-            lam = np.maximum(lam, 0.0)                        # W is positive semi-definite
-            Cv *= np.sqrt(np.where(iu[0] == iu[1], lam[iu[0]], lam[iu[0]] + lam[iu[1]]))
+            Cv *= np.sqrt(triangle_weights(np.maximum(lam, 0.0)))   # W is positive semi-definite
             H = (2.0 * fscale) * (Cv @ Cv.T)
             ref = float(sens @ w)                             # = f(w) without a prior
         gF = grad - mu / w

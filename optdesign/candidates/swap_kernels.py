@@ -37,8 +37,12 @@ def weight_sandwich(crit: Criterion, Minv: Array, scales: Array) -> Array:
 def whitened_weight(crit: Criterion, Li: Array, scales: Array) -> Array:
     """``K = L^-1 W L^-T`` of a linear criterion (``M = L L^T``, ``Li = L^-1``), symmetric:
     ``G = M^-1 W M^-1 = L^-T K L^-1``."""
-    LW = Li * scales[None, :] if getattr(crit, "W", None) is None else None
-    K = LW @ LW.T if LW is not None else Li @ crit.W @ Li.T  # type: ignore[attr-defined]
+    if getattr(crit, "W", None) is None:           # the A-criterion: W = S^2
+        LS = Li * scales[None, :]
+        K = LS @ LS.T
+    else:
+        assert isinstance(crit, LinearCriterion)
+        K = Li @ crit.W @ Li.T
     return 0.5 * (K + K.T)
 
 

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .criterion import Criterion, DCriterion, LinearCriterion
-from .linalg import cholesky_lower, tri_inv
+from .linalg import cholesky_lower, tri_inv, triangle_weights
 
 __all__ = ["CriterionDerivatives", "criterion_derivatives", "HessianContraction"]
 
@@ -89,8 +89,7 @@ def _pair_traces(J: Array, D: Array, R: Array, lam: Array) -> Array:
     intermediate and no copy of more than (m n, t^2) numbers.
     """
     Fu = _features(J, D, R)
-    iu0, iu1 = np.triu_indices(R.shape[1])
-    w = np.where(iu0 == iu1, lam[iu0], lam[iu0] + lam[iu1])
+    w = triangle_weights(lam)
     pos, neg = w > 0, w < 0
     if pos.all():
         Fu *= np.sqrt(w)

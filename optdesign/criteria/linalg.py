@@ -19,6 +19,7 @@ __all__ = [
     "cholesky_or_none",
     "cholesky_lower",
     "tri_inv",
+    "triangle_weights",
     "inverse_factor",
     "log_det",
     "covariance",
@@ -131,6 +132,15 @@ def tri_inv(L: NDArray[np.float64]) -> NDArray[np.float64]:
     if info != 0:
         raise np.linalg.LinAlgError("singular triangular factor")
     return Li
+
+
+def triangle_weights(lam: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Weights of the upper-triangle entries (i <= j, row-major, as ``np.triu_indices``) with
+    ``tr(diag(lam) C D) = sum_{i<=j} w_ij C_ij D_ij`` for symmetric C, D: ``lam_i`` on the
+    diagonal, ``lam_i + lam_j`` off it. The Gram matrix of weighted triangles is then one
+    product of half the size (the NLP Hessian, the relaxation's Newton step)."""
+    iu0, iu1 = np.triu_indices(lam.size)
+    return np.where(iu0 == iu1, lam[iu0], lam[iu0] + lam[iu1])
 
 
 def cholesky_lower(M: NDArray[np.float64]) -> NDArray[np.float64] | None:

@@ -98,7 +98,7 @@ def _jacobian_of(model: Any) -> Any:
     """The model's batched weighted Jacobian, with the exact derivatives of the per-pose
     kernels attached for the box searches (:func:`optdesign.candidates.box.fd_blocks`) when
     CasADi can build them for this model."""
-    from .nlp.pose_kernels import pose_derivatives
+    from .nlp.engine import pose_derivatives
 
     pd = pose_derivatives(model)
     if pd is None:

@@ -82,8 +82,8 @@ def screen(model: KinematicModel, starts: list[tuple[str, Array]], criterion: Cr
         lbx[fixed], ubx[fixed] = x0[fixed], x0[fixed]
         if not np.isfinite(obj(x0.reshape(-1))[0]):
             continue
-        res = lbfgsb(obj, x0.reshape(-1), list(zip(lbx.reshape(-1), ubx.reshape(-1))),
-                     maxiter=int(max_iter), gtol=1e-7)
+        res = lbfgsb(obj, x0.reshape(-1), lbx.reshape(-1), ubx.reshape(-1), maxiter=int(max_iter),
+                     gtol=1e-7)
         q = np.asarray(res.x, dtype=float).reshape(m, -1)
         q[:, wrap] = lo[wrap] + np.mod(q[:, wrap] - lo[wrap], 2 * np.pi)
         q = np.clip(q, lo, hi)

@@ -14,7 +14,8 @@ from optdesign import criteria as C  # noqa: E402
 from optdesign.candidates import CandidateSettings  # noqa: E402
 from optdesign.candidates.box import fd_blocks  # noqa: E402
 from optdesign.solvers import candidate  # noqa: E402
-from optdesign.solvers.nlp.pose_kernels import PoseDerivatives, pose_derivatives  # noqa: E402
+from optdesign.solvers.nlp.engine import pose_derivatives  # noqa: E402
+from optdesign.solvers.nlp.pose_kernels import PoseDerivatives  # noqa: E402
 
 
 @pytest.mark.parametrize("name", ["ur5", "paper-6dof"])
@@ -23,6 +24,11 @@ def test_exact_derivatives_equal_central_differences(name, N) -> None:  # noqa: 
     model = optdesign.load_example(name)
     pd = pose_derivatives(model)
     assert pd is not None and pose_derivatives(model) is pd       # one per model
+    from optdesign.solvers.nlp.engine import clear_engines
+
+    clear_engines()                                  # kept with the engines, forgotten with them
+    assert pose_derivatives(model) is not pd
+    pd = pose_derivatives(model)
     q = model.random_poses(N, np.random.default_rng(N))
     J, D = pd(q)
     inf = np.full(model.n_joints, np.inf)

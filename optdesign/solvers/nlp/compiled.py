@@ -99,17 +99,22 @@ def kernels(model: KinematicModel, functions: Sequence[Any], now: bool = False,
     path = path or library_path(model, [f.name() for f in functions])
     if path is None:
         return functions, None
-    for tries in range(2):
-        for lib, stage in _stages(path):
-            if lib.is_file():
-                loaded = _load(lib, functions)
-                if loaded is not None:
-                    return loaded, stage
-        if tries == 0 and build:
-            _start_build(path, functions, now)
-            if not now:
-                break
-    return functions, None
+    hit = _load_best(path, functions)
+    if hit is None and build:
+        _start_build(path, functions, now)
+        if now:
+            hit = _load_best(path, functions)
+    return hit or (functions, None)
+
+
+def _load_best(path: Path, functions: list[Any]) -> tuple[list[Any], str] | None:
+    """The best stage on disk that loads: (its functions, the stage), or None."""
+    for lib, stage in _stages(path):
+        if lib.is_file():
+            loaded = _load(lib, functions)
+            if loaded is not None:
+                return loaded, stage
+    return None
 
 
 def kernels_ready(path: Path | None, stage: str | None) -> bool:

@@ -22,9 +22,9 @@ from ...criteria.derivatives import (CriterionDerivatives, HessianContraction,
                                      criterion_derivatives)
 from ...models import KinematicModel
 from .compiled import kernels, kernels_ready, library_path
-from .pose_kernels import KERNEL_NAMES, mapped, pose_functions
+from .pose_kernels import KERNEL_NAMES, PoseDerivatives, mapped, pose_functions
 
-__all__ = ["Engine", "get_engine", "clear_engines", "ShapeCache", "KERNEL_NAMES"]
+__all__ = ["Engine", "get_engine", "pose_derivatives", "clear_engines", "ShapeCache", "KERNEL_NAMES"]
 
 Array = NDArray[np.float64]
 
@@ -85,7 +85,6 @@ class Engine:
         self._x = np.zeros(n * m)
         self._c = np.zeros(r * p * m)
         # The per-pose functions, compiled when an earlier run built them (.compiled).
-        self.kernel_names = KERNEL_NAMES
         self.library = library_path(model, KERNEL_NAMES)
         pose_fns, self.kernel_stage = kernels(model, pose_functions(model), now=compile_now,
                                               path=self.library)
@@ -203,3 +202,17 @@ def get_engine(model: KinematicModel, m: int, criterion: Criterion,
         eng = Engine(model, m, criterion, prior, compile_now)
         _ENGINES.put(key, model, eng)
     return eng
+
+
+def pose_derivatives(model: KinematicModel) -> PoseDerivatives | None:
+    """The model's :class:`~.pose_kernels.PoseDerivatives`, kept with the engines (and built
+    again, like them, once better kernels are on disk); None when CasADi or the model's
+    symbolic Jacobian is not available."""
+    key = ("pose_derivatives", id(model))
+    try:
+        pd = _ENGINES.get(key, model, lambda: PoseDerivatives(model))
+        if kernels_ready(pd.library, pd.stage):
+            pd = _ENGINES.put(key, model, PoseDerivatives(model))
+    except (ImportError, AttributeError, NotImplementedError):
+        return None
+    return pd

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from ...models import KinematicModel
 from .compiled import kernels, library_path
 
-__all__ = ["KERNEL_NAMES", "pose_functions", "mapped", "PoseDerivatives", "pose_derivatives"]
+__all__ = ["KERNEL_NAMES", "pose_functions", "mapped", "PoseDerivatives"]
 
 Array = NDArray[np.float64]
 
@@ -68,7 +68,8 @@ class PoseDerivatives:
     Runs the per-pose kernels in chunks of :data:`CHUNK` poses (the last one padded), on the
     compiled library when one is on disk (it never starts a build: a background process
     computing a bound must not compete with the build the design itself started), else on
-    CasADi's virtual machine, which is still ~4x cheaper than central differences.
+    CasADi's virtual machine, which is still ~4x cheaper than central differences. One per
+    model: :func:`~.engine.pose_derivatives`.
     """
 
     #: Poses per kernel call.
@@ -76,8 +77,8 @@ class PoseDerivatives:
 
     def __init__(self, model: KinematicModel) -> None:
         self.n, self.r, self.p = model.n_joints, model.n_meas, model.n_params
-        fns, self.stage = kernels(model, pose_functions(model), build=False,
-                                  path=library_path(model, KERNEL_NAMES))
+        self.library = library_path(model, KERNEL_NAMES)
+        fns, self.stage = kernels(model, pose_functions(model), build=False, path=self.library)
         self._x = np.zeros(self.n * self.CHUNK)
         self._map = mapped(fns[1], self.CHUNK, (self._x,))
 
@@ -94,22 +95,3 @@ class PoseDerivatives:
             J[s:e] = oj.reshape(c, r, p)[: e - s]
             D[s:e] = od.reshape(c, n, r, p)[: e - s]
         return J, D
-
-
-_CACHE: dict[int, tuple[KinematicModel, PoseDerivatives]] = {}
-
-
-def pose_derivatives(model: KinematicModel) -> PoseDerivatives | None:
-    """The model's :class:`PoseDerivatives` (one per model), None when CasADi or the model's
-    symbolic Jacobian is not available."""
-    hit = _CACHE.get(id(model))
-    if hit is not None and hit[0] is model:
-        return hit[1]
-    try:
-        pd = PoseDerivatives(model)
-    except (ImportError, AttributeError, NotImplementedError):
-        return None
-    if len(_CACHE) > 8:
-        _CACHE.clear()
-    _CACHE[id(model)] = (model, pd)
-    return pd
