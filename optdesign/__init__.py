@@ -19,6 +19,8 @@ from ._fewest import fewest_poses
 from .errors import (InvalidInputError, NotIdentifiableError, OptdesignError, PlanError,
                      RobotFileError, SolverError)
 from ._evaluate import evaluate
+from .compensate import CompensateResult, compensate
+from .identify import IdentifyResult, identify
 from .evaluation import Evaluation
 from .models import KinematicModel, PlanarModel
 from .io import list_examples, load_example, load_plan, load_robot
@@ -36,6 +38,10 @@ __all__ = [
     "design",
     "fewest_poses",
     "evaluate",
+    "identify",
+    "IdentifyResult",
+    "compensate",
+    "CompensateResult",
     "select",
     "select_continuous",
     "order_plan",

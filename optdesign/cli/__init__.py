@@ -26,6 +26,8 @@ COMMANDS: dict[str, str] = {
     "plot": "plot",
     "export": "export",
     "order": "order",
+    "identify": "identify",
+    "compensate": "compensate",
     "bench": "bench",
 }
 

@@ -44,4 +44,7 @@ def run(args: argparse.Namespace) -> int:
     print("plans (use with --plan NAME):")
     for name in ex["plans"]:
         print(f"  {name}")
+    print("measurements (use with identify --measurements NAME, or as a plan):")
+    for name in ex["measurements"]:
+        print(f"  {name}")
     return 0

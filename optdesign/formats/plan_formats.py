@@ -9,7 +9,8 @@ they are given (``make``), so the Plan value type can delegate its ``to_csv`` an
 CSV layout: optional ``# key: value`` metadata lines (``robot``, ``source``), then a
 header of joint names, then one row per pose, radians. A header whose names all end in
 ``_deg`` means degrees (written with ``degrees=True``, rounded to 1e-9 deg so that
--pi/2 + 1e-13 is written -90.0, not -90.00000000000593).
+-pi/2 + 1e-13 is written -90.0, not -90.00000000000593). A measurement file
+(:mod:`optdesign.formats.measurements`) reads as the plan of its measured poses.
 
 JSON: ``{"robot", "source", "joint_names", "q"}`` (radians), or ``q_deg`` instead of ``q``.
 
@@ -33,6 +34,7 @@ from numpy.typing import NDArray
 from .. import limits
 from ..errors import InvalidInputError, PlanError
 from .files import atomic_write, check_output_path
+from .measurements import plan_rows
 from .plan_yaml import NO_YAML_DEGREES, YAML_CONFIGS_KEY, YAML_NAMES_KEY, read_yaml, write_yaml
 
 __all__ = ["FORMATS", "Format", "format_for", "check_plan_output", "plan_text", "write_plan", "read_plan",
@@ -138,8 +140,10 @@ def read_csv(text: str, where: str, make: Make[P]) -> P:
     if all(_is_number(h) for h in header):
         raise PlanError(f"Plan file {where} must start with a header of joint names; "
                         f"its first line is numbers.")
+    # A measurement file is a plan too: its joint columns, one row per measured pose.
+    header, body = plan_rows(header, rows[1:])
     data = []
-    for i, r in enumerate(rows[1:], start=2):
+    for i, r in enumerate(body, start=2):
         if len(r) != len(header):
             raise PlanError(f"Plan file {where}, data row {i - 1}: {len(r)} values for "
                             f"{len(header)} columns.")

@@ -13,10 +13,11 @@ def _data_dir(sub: str) -> Path:
 
 
 def list_examples() -> dict[str, list[str]]:
-    """Names of the shipped example robots and plans."""
+    """Names of the shipped example robots, plans and measurement files (which are plans too)."""
     robots = sorted(p.stem for p in _data_dir("robots").glob("*.toml"))
     plans = sorted(p.stem for p in _data_dir("plans").glob("*.csv"))
-    return {"robots": robots, "plans": plans}
+    measured = sorted(p.stem for p in _data_dir("measurements").glob("*.csv"))
+    return {"robots": robots, "plans": plans, "measurements": measured}
 
 
 def example_path(name: str) -> Path | None:
@@ -26,6 +27,10 @@ def example_path(name: str) -> Path | None:
 
 
 def example_plan_path(name: str) -> Path | None:
-    """Path of the shipped plan ``name`` (``None`` if there is none)."""
-    p = _data_dir("plans") / f"{name}.csv"
-    return p if p.is_file() else None
+    """Path of the shipped plan ``name`` (``None`` if there is none); a shipped measurement file
+    is the plan of its measured poses."""
+    for sub in ("plans", "measurements"):
+        p = _data_dir(sub) / f"{name}.csv"
+        if p.is_file():
+            return p
+    return None

@@ -25,7 +25,7 @@ from .robot_kinds import KIND_TABLES
 from ..formats.robot_toml import table
 
 __all__ = ["load_robot", "load_example", "robot_from_dict", "register_kind", "known_kinds",
-           "EXTRA_TABLES", "SETUP_FIELDS"]
+           "EXTRA_TABLES", "INFO_TABLES", "SETUP_FIELDS"]
 
 Builder = Callable[[dict[str, Any], Path, str], KinematicModel]
 #: Builders registered at run time (:func:`register_kind`), by kind.
@@ -44,6 +44,9 @@ EXTRA_TABLES: dict[str, str] = {
     "motion": "optdesign.motion:parse_motion",
     "prior": "optdesign.prior:parse_prior",
 }
+#: Tables that record where a file's values came from: name -> "module:check_NAME", called as
+#: ``check_NAME(table, where)``; they do not change the model.
+INFO_TABLES: dict[str, str] = {"calibration": "optdesign.io.calibration:check_calibration"}
 #: The :meth:`KinematicModel.with_setup` argument each optional table fills.
 SETUP_FIELDS: dict[str, str] = {"constraints": "cell", "motion": "motion", "prior": "prior"}
 
@@ -77,7 +80,8 @@ def _builder(kind: Any, where: str) -> Builder:
 
 
 def _check_tables(cfg: dict[str, Any], kind: str, where: str) -> None:
-    allowed = list(KIND_TABLES.get(kind, ("robot", "measurement", "parameters"))) + list(EXTRA_TABLES)
+    allowed = (list(KIND_TABLES.get(kind, ("robot", "measurement", "parameters"))) + list(EXTRA_TABLES)
+               + list(INFO_TABLES))
     unknown = sorted(k for k in cfg if k not in allowed)
     if unknown:
         what = "table(s)" if all(isinstance(cfg[k], dict) for k in unknown) else "top-level key(s)"
@@ -111,6 +115,9 @@ def robot_from_dict(cfg: dict[str, Any], base_dir: str | Path = ".", where: str 
         raise RobotFileError(f"{where}: missing 'kind' in [robot] (one of {', '.join(known_kinds())}).")
     builder = _builder(kind, where)
     _check_tables(cfg, kind, where)
+    for name, spec in INFO_TABLES.items():
+        if name in cfg:
+            _resolve(spec)(table(cfg, name, where), where)
     return _setup(cfg, builder(cfg, Path(base_dir), where), where)
 
 

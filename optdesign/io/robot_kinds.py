@@ -47,6 +47,7 @@ DH and modified DH (``kind = "dh"`` or ``"mdh"``)::
     angle_scale_m = 1.2              # optional lever arm of the angles (default: reach bound)
     identifiable_poses = 200         # random poses for the rank (default 200, seed 0)
     identifiable_seed = 0
+    fixed = ["dd_3"]                 # optional: parameters held at nominal (never identified)
 
 URDF (``kind = "urdf"``): ``[robot]`` takes ``urdf = "ur5.urdf"`` (relative to the TOML
 file), ``base_link`` and ``tip_link`` (defaults: the root link and the only leaf), the
@@ -82,7 +83,8 @@ __all__ = ["build_planar", "build_dh", "build_mdh", "build_urdf", "serial_option
 #: Keys of [robot] that every serial kind accepts (each kind adds its own).
 COMMON_ROBOT_KEYS = {"name", "kind", "description", "base_xyz_m", "base_rpy_deg", "joint_names"}
 _MEAS_KEYS = {"kind", "markers_m", "tool_xyz_m", "tool_rpy_deg", "noise_std_m", "noise_std_rad"}
-_PARAM_KEYS = {"base", "tool", "identifiable", "angle_scale_m", "identifiable_poses", "identifiable_seed"}
+_PARAM_KEYS = {"base", "tool", "identifiable", "angle_scale_m", "identifiable_poses", "identifiable_seed",
+               "fixed"}
 _SERIAL_TABLES = ("robot", "measurement", "parameters")
 #: The top-level tables each kind reads (the loader adds the optional set-up tables).
 KIND_TABLES: dict[str, tuple[str, ...]] = {
@@ -122,6 +124,7 @@ class SerialOptions:
     identifiable: bool
     identifiable_poses: int
     identifiable_seed: int
+    fixed: tuple[str, ...] = ()
 
 
 def _noise(val: Any, key: str, where: str) -> Any:
@@ -194,7 +197,14 @@ def serial_options(cfg: dict[str, Any], where: str) -> SerialOptions:
         identifiable_poses=check_limit(integer(pars, "identifiable_poses", 200, 2, where, "parameters"),
                                        "MAX_IDENTIFIABLE_POSES", "'identifiable_poses' in [parameters]",
                                        where),
-        identifiable_seed=integer(pars, "identifiable_seed", 0, 0, where, "parameters"))
+        identifiable_seed=integer(pars, "identifiable_seed", 0, 0, where, "parameters"),
+        fixed=_names(pars.get("fixed", []), "fixed", where))
+
+
+def _names(val: Any, key: str, where: str) -> tuple[str, ...]:
+    if not isinstance(val, list) or not all(isinstance(v, str) for v in val):
+        raise RobotFileError(f"{where}: '{key}' in [parameters] must be a list of parameter names.")
+    return tuple(val)
 
 
 def _identifiable(model: KinematicModel, opts: SerialOptions) -> KinematicModel:
@@ -203,7 +213,15 @@ def _identifiable(model: KinematicModel, opts: SerialOptions) -> KinematicModel:
         return model
     from ..models.identifiability import identifiable_model
 
-    return identifiable_model(model, n_poses=opts.identifiable_poses, seed=opts.identifiable_seed)
+    from ..errors import InvalidInputError
+
+    try:
+        return identifiable_model(model, n_poses=opts.identifiable_poses, seed=opts.identifiable_seed,
+                                  fixed=opts.fixed)
+    except InvalidInputError as e:
+        if isinstance(e, RobotFileError) or "fixed parameter" not in str(e):
+            raise
+        raise RobotFileError(f"{opts.name}: {e}") from None
 
 
 def _finish(cb: ChainBuilder, opts: SerialOptions, names: Sequence[str], types: Sequence[str],

@@ -87,6 +87,7 @@ class IdentifiabilityReport:
     n_poses: int
     seed: int
     tol: float
+    fixed: tuple[str, ...] = ()
 
     @property
     def n_params(self) -> int:
@@ -117,7 +118,9 @@ class IdentifiabilityReport:
             lines.append("Not identifiable apart from the others (dropped):")
             for name in self.unidentifiable:
                 parts = self.merges[name]
-                if not parts:
+                if name in self.fixed:
+                    lines.append(f"  {name}: held at nominal (fixed)")
+                elif not parts:
                     lines.append(f"  {name}: no effect on the measurement")
                 else:
                     what = ", ".join(f"{_coef(c, sign=True)}{k}" for k, c in parts)
@@ -150,7 +153,7 @@ def numerical_rank(A: NDArray[np.float64], tol: float = 1e-8) -> int:
 
 
 def identifiability_report(model: KinematicModel, n_poses: int = 200, seed: int = 0,
-                           tol: float = 1e-8) -> IdentifiabilityReport:
+                           tol: float = 1e-8, fixed: Any = ()) -> IdentifiabilityReport:
     """The identifiable base parameters of ``model`` (see the module docstring).
 
     Parameters
@@ -163,6 +166,9 @@ def identifiability_report(model: KinematicModel, n_poses: int = 200, seed: int 
         Seed of the random poses.
     tol : float
         A pivot ``|R_ii|`` below ``tol * |R_00|`` ends the rank.
+    fixed : sequence of str
+        Parameters held at nominal: never kept (a calibrated robot keeps the reduction of the
+        nominal one, whose near-parallel axes would otherwise split merged parameters apart).
 
     Raises
     ------
@@ -185,6 +191,12 @@ def identifiability_report(model: KinematicModel, n_poses: int = 200, seed: int 
             f"The 'n_poses' parameter of identifiable_model must be at least {-(-p // model.n_meas)} "
             f"for {p} parameters and {model.n_meas} measured rows. Got {n_poses} instead.")
     A = _stacked(model, n_poses, seed)
+    fixed = tuple(fixed)
+    unknown = [f for f in fixed if f not in model.param_names]
+    if unknown:
+        raise InvalidInputError(f"Robot {model.name!r}: fixed parameter(s) {', '.join(unknown)} are not "
+                                f"among its parameters ({', '.join(model.param_names[:6])}, ...).")
+    A[:, [model.param_names.index(f) for f in fixed]] = 0.0
     _, R, piv = qr(A, mode="economic", pivoting=True)
     d = np.abs(np.diag(R))
     if d.size == 0 or d[0] == 0.0:
@@ -219,7 +231,7 @@ def identifiability_report(model: KinematicModel, n_poses: int = 200, seed: int 
         robot=model.name, param_names=tuple(names), rank=rank,
         base_names=tuple(names[j] for j in kept), base_index=readonly(kept),
         unidentifiable=tuple(names[j] for j in dropped), combination=readonly(K), merges=merges,
-        singular_values=readonly(sv), n_poses=n_poses, seed=seed, tol=tol)
+        singular_values=readonly(sv), n_poses=n_poses, seed=seed, tol=tol, fixed=fixed)
 
 
 @dataclass(frozen=True, eq=False)
@@ -343,7 +355,7 @@ class BaseParameterModel(KinematicModel):
 
 
 def identifiable_model(model: KinematicModel, n_poses: int = 200, seed: int = 0,
-                       tol: float = 1e-8) -> BaseParameterModel:
+                       tol: float = 1e-8, fixed: Any = ()) -> BaseParameterModel:
     """Wrap ``model`` into its identifiable base parameters (see :func:`identifiability_report`).
 
     Examples
@@ -360,7 +372,7 @@ def identifiable_model(model: KinematicModel, n_poses: int = 200, seed: int = 0,
     """
     if isinstance(model, BaseParameterModel):
         model = model.full
-    report = identifiability_report(model, n_poses, seed, tol)
+    report = identifiability_report(model, n_poses, seed, tol, fixed)
     warn_marker_on_last_axis(model, report)
     return BaseParameterModel(model, report)
 

@@ -32,7 +32,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("io", ("io",)),
     ("facades", ("", "_design", "_augment", "_fewest", "_select", "_evaluate", "_certified_bounds", "simulate",
                  "_plot_numbers", "_plot_scene",
-                 "plot", "ordering", "target")),
+                 "plot", "ordering", "target", "_identify_fit", "identify", "_calibrated_file", "compensate",
+                 "_synthetic_measurements")),
     ("entry points", ("cli", "bench", "__main__")),
 )
 

@@ -1,0 +1,166 @@
+"""The calibrated robot file: the nominal file with the identified geometry, and its origin.
+
+The identified robot is written as a robot file of the same kind (DH and modified DH: the
+``a_m``, ``alpha_deg``, ``d_m``, ``theta_offset_deg`` columns, ``markers_m`` or the tool
+placement; every other table is kept), so every command reads it as it reads the nominal one.
+The base placement stays nominal: the device frame absorbed the base parameters, and it is
+written in the ``[calibration]`` table (:mod:`optdesign.io.calibration`) with the nominal
+file's name, so that the file plus that frame reproduce the fitted measurements.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InvalidInputError
+from .formats.files import atomic_write, check_output_path
+from .models.chain_ops import forward, perturbation_ops, NUMPY
+
+__all__ = ["write_calibrated", "calibrated_toml", "toml_text"]
+
+_KINDS = ("dh", "mdh")
+
+
+# -- a small TOML writer (the values robot files hold: numbers, strings, booleans, lists, tables) --
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        f = float(v)
+        if not math.isfinite(f):
+            raise InvalidInputError("a calibrated robot file cannot hold a non-finite number.")
+        return repr(f)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    raise InvalidInputError(f"a calibrated robot file cannot hold a {type(v).__name__}.")
+
+
+def _table(name: str, tab: dict[str, Any], out: list[str], array: bool = False) -> None:
+    out.append(f"[[{name}]]" if array else f"[{name}]")
+    subs = []
+    for k, v in tab.items():
+        if isinstance(v, dict) or (isinstance(v, list) and v and all(isinstance(x, dict) for x in v)):
+            subs.append((k, v))
+        else:
+            out.append(f"{k} = {_value(v)}")
+    out.append("")
+    for k, v in subs:
+        if isinstance(v, dict):
+            _table(f"{name}.{k}", v, out)
+        else:
+            for item in v:
+                _table(f"{name}.{k}", item, out, array=True)
+
+
+def toml_text(cfg: dict[str, Any], header: str = "") -> str:
+    """TOML text of a dict of tables (``[robot]`` first), as :mod:`tomllib` reads it back."""
+    out = [f"# {line}" for line in header.splitlines()] + ([""] if header else [])
+    for name in sorted(cfg, key=lambda k: k != "robot"):
+        if not isinstance(cfg[name], dict):
+            raise InvalidInputError(f"a robot file's top level holds tables only; got {name!r}.")
+        _table(name, cfg[name], out)
+    return "\n".join(out).rstrip() + "\n"
+
+
+# -- the identified values in the file's keys ------------------------------------------------------------
+def _frame_of_twist(T0: Any, twist: Any) -> Any:
+    """``T0`` followed by the 6 perturbation ops (dx, dy, dz, drx, dry, drz) with values ``twist``."""
+    return np.asarray(T0, dtype=float) @ np.asarray(forward(perturbation_ops(0), [], list(twist), NUMPY))
+
+
+def _xyz_rpy(T: Any) -> tuple[list[float], list[float]]:
+    from scipy.spatial.transform import Rotation
+
+    ypr = Rotation.from_matrix(np.asarray(T)[:3, :3]).as_euler("ZYX", degrees=True)
+    return [float(v) for v in np.asarray(T)[:3, 3]], [float(ypr[2]), float(ypr[1]), float(ypr[0])]
+
+
+# long: one key after the other of the DH table, the markers or tool, then the origin table
+def calibrated_toml(res: Any, robot_path: str | Path, nominal_ref: str, out_dir: Path) -> dict[str, Any]:
+    """The calibrated robot file's tables for an :class:`~optdesign.identify.IdentifyResult`."""
+    where = str(robot_path)
+    with open(robot_path, "rb") as fh:
+        cfg = tomllib.load(fh)
+    robot = dict(cfg["robot"])
+    kind = robot.get("kind")
+    if kind not in _KINDS:
+        raise InvalidInputError(f"identify --out writes DH and modified-DH robot files; {where} is of "
+                                f"kind {kind!r} (the identified values are in the report and --json).")
+    values = {g.name: g for g in res.geometry}
+    n = len(robot["a_m"])
+    for g in res.geometry:
+        if g.param.startswith("dbeta_") and g.deviation != 0.0:
+            raise InvalidInputError(f"{where}: the identified {g.param} has no key in a modified-DH file "
+                                    "(it is in the report and --json).")
+    col = {"a_m": "a_", "d_m": "d_"}
+    for key, stem in col.items():
+        robot[key] = [float(values[f"{stem}{k}"].identified) if f"{stem}{k}" in values
+                      else float(robot[key][k - 1]) for k in range(1, n + 1)]
+    for stem, name in (("alpha", "alpha_"), ("theta_offset", "theta_offset_")):
+        old_rad = robot.pop(f"{stem}_rad", None)
+        old_deg = robot.pop(f"{stem}_deg", None)
+        old = np.radians(old_deg) if old_deg is not None else (np.asarray(old_rad, float) if old_rad is not None
+                                                                 else np.zeros(n))
+        robot[f"{stem}_deg"] = [math.degrees(values[f"{name}{k}"].identified) if f"{name}{k}" in values
+                                else math.degrees(float(old[k - 1])) for k in range(1, n + 1)]
+    meas = dict(cfg.get("measurement", {}))
+    full = res.problem.full
+    if full.measurement == "position" and full.marker_params:
+        k = full.markers.shape[0]
+        x = np.asarray(res.full_params)[full.n_params - 3 * k:].reshape(k, 3)
+        meas["markers_m"] = (np.asarray(full.markers) + x).tolist()
+    elif full.measurement == "pose" and any(g.param == "tool_dx" for g in res.geometry):
+        idx = [full.param_names.index(f"tool_{s}") for s in ("dx", "dy", "dz", "drx", "dry", "drz")]
+        tool = _frame_of_twist(_tool0(meas), np.asarray(res.full_params)[idx])
+        meas["tool_xyz_m"], meas["tool_rpy_deg"] = _xyz_rpy(tool)
+    robot["description"] = (str(robot.get("description", "")) + " (calibrated)").strip()
+    # The nominal design's reduction, kept: the identified (no longer exactly parallel) axes would
+    # otherwise split parameters it merged into ill-conditioned pairs.
+    pars = dict(cfg.get("parameters", {}))
+    pars["fixed"] = [n for n in res.problem.design.unidentifiable]
+    cfg = dict(cfg)
+    cfg["robot"], cfg["measurement"], cfg["parameters"] = robot, meas, pars
+    xyz, rpy = _xyz_rpy(res.device_frame)
+    cfg["calibration"] = {"nominal": nominal_ref, "measurements": str(res.source),
+                          "device_xyz_m": xyz, "device_rpy_deg": rpy,
+                          "residual_rms_m": float(res.residual_rms_m), "n_poses": int(res.n_poses)}
+    return cfg
+
+
+def _tool0(meas: dict[str, Any]) -> Any:
+    from .models.spatial import rpy_matrix
+
+    return rpy_matrix(meas.get("tool_xyz_m", [0, 0, 0]), np.radians(meas.get("tool_rpy_deg", [0, 0, 0])))
+
+
+def write_calibrated(res: Any, robot_path: str | Path | None, out: str | Path,
+                     nominal_name: str | None = None) -> Path:
+    """Write the calibrated robot file ``out`` (atomically) and check that it loads back.
+
+    ``robot_path`` is the nominal robot file; the ``[calibration]`` table names it relative to
+    ``out`` (or by ``nominal_name``, a shipped example).
+    """
+    if robot_path is None:
+        raise InvalidInputError("identify: writing a calibrated robot file needs the nominal robot's file "
+                                "(a path or a shipped example name), not a model object.")
+    target = check_output_path(out)
+    if nominal_name is None:
+        nominal_name = os.path.relpath(Path(robot_path).resolve(), target.resolve().parent)
+    cfg = calibrated_toml(res, robot_path, nominal_name, target.parent)
+    text = toml_text(cfg, header=f"Calibrated from {res.source} by optdesign identify "
+                     f"({res.n_poses} poses, residual RMS {res.residual_rms_m * 1e3:.4f} mm).")
+    from .io.robot_files import robot_from_dict
+
+    robot_from_dict(tomllib.loads(text), Path(robot_path).parent, str(out))  # it must load back
+    atomic_write(target, text)
+    return target

@@ -1,0 +1,311 @@
+"""The fit behind :func:`optdesign.identify`: which parameters, the device frame, the solve.
+
+The measurements are in the measuring device's frame, which the robot file does not know.
+The prediction of a measured point is ``y = R p(q, x) + t``: ``p`` the robot's measurement at
+parameter deviations ``x`` (its own frame), ``(R, t)`` the device frame, a rigid motion found
+first by registering the nominal chain on the data (Kabsch), then refined with the chain.
+
+A rigid motion of the device frame moves every measured point as a displacement of the
+robot's base does, so the device frame absorbs the 6 base parameters and whatever the
+design's identifiable set merged into them; the parameters fitted are the design's base
+parameters without the base frame's (the same model, noise and reduction as the design),
+less any that the device frame makes dependent (checked on random poses, as the design's
+reduction is). ``R = R0 exp([w])``: the fit works on the small rotation ``w`` and ``t``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InvalidInputError, NotIdentifiableError
+from .models import KinematicModel
+from .models.identifiability import BaseParameterModel, IdentifiabilityReport, identifiability_report
+from .models.spatial import SerialModel
+
+__all__ = ["FitProblem", "FitOutcome", "fit_problem", "solve_fit", "kabsch", "rotvec_matrix",
+           "DEVICE_NAMES"]
+
+#: Names of the device frame's six parameters: the small rotation w (rad), the translation t (m).
+DEVICE_NAMES = ("device_rx", "device_ry", "device_rz", "device_x", "device_y", "device_z")
+
+#: Central-difference step of the Jacobians (m or rad), as in the Monte-Carlo identification.
+_FD_STEP = 1e-6
+
+#: Relative rank tolerance (on the column-scaled, noise-weighted Jacobian).
+RANK_TOL = 1e-8
+
+
+def rotvec_matrix(w: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation matrices of rotation vectors: (3,) -> (3, 3), (m, 3) -> (m, 3, 3)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(np.asarray(w, dtype=float)).as_matrix()
+
+
+def matrix_rotvec(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation vectors of rotation matrices (the inverse of :func:`rotvec_matrix`)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(np.asarray(R, dtype=float)).as_rotvec()
+
+
+def kabsch(P: NDArray[np.float64], Y: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The rigid motion ``(R, t)`` minimising ``sum |R p + t - y|^2`` over paired points (k, 3)."""
+    cp, cy = P.mean(axis=0), Y.mean(axis=0)
+    H = (P - cp).T @ (Y - cy)
+    U, _, Vt = np.linalg.svd(H)
+    s = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
+    R = Vt.T @ np.diag([1.0, 1.0, s]) @ U.T
+    return R, cy - R @ cp
+
+
+@dataclass(frozen=True, eq=False)
+class FitProblem:
+    """What is fitted: the chain, the parameters, the data and the starting device frame.
+
+    ``chain_index`` are the full model's parameters fitted (besides the device frame);
+    ``z = [w (3), t (3), x[chain_index]]``.
+    """
+
+    full: SerialModel
+    design: IdentifiabilityReport
+    chain_index: NDArray[np.int64]
+    device_dependent: tuple[str, ...]
+    absorbed: tuple[str, ...]
+    q: NDArray[np.float64]
+    y: NDArray[np.float64]
+    mask: NDArray[np.bool_]
+    sigma: NDArray[np.float64]
+    R0: NDArray[np.float64]
+    t0: NDArray[np.float64]
+
+    @property
+    def n_z(self) -> int:
+        return 6 + self.chain_index.size
+
+    def full_params(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
+        x = np.zeros(self.full.n_params)
+        x[self.chain_index] = z[6:]
+        return x
+
+    def device(self, z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The device frame ``(R, t)`` of ``z``: robot frame -> device frame."""
+        return self.R0 @ rotvec_matrix(z[:3]), self.t0 + z[3:6]
+
+    def chain(self, x: NDArray[np.float64], q: NDArray[np.float64] | None = None) -> Any:
+        """The robot's measured points (position: (m, k, 3)) or tool frames ((m, 4, 4)) at ``x``."""
+        q = self.q if q is None else q
+        if self.full.measurement == "pose":
+            return self.full.flange(q, x)
+        return self.full.measure(q, x).reshape(q.shape[0], -1, 3)
+
+    def predict_from(self, chain: Any, R: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Predicted measurement rows (m, r) in the device frame; pose rows hold the tool's rotation
+        matrix flattened after the position (compared by :meth:`residual_of`)."""
+        if self.full.measurement == "pose":
+            pos = chain[:, :3, 3] @ R.T + t
+            rot = R[None] @ chain[:, :3, :3]
+            return np.concatenate([pos, rot.reshape(-1, 9)], axis=1)
+        return (chain @ R.T + t).reshape(chain.shape[0], -1)
+
+    def residual_of(self, pred: NDArray[np.float64], y: NDArray[np.float64] | None = None,
+                    mask: NDArray[np.bool_] | None = None) -> NDArray[np.float64]:
+        """Weighted residuals (prediction - measurement) / noise std of the observed rows, flat."""
+        y = self.y if y is None else y
+        mask = self.mask if mask is None else mask
+        if self.full.measurement == "pose":
+            Rp = pred[:, 3:].reshape(-1, 3, 3)
+            Rm = rotvec_matrix(y[:, 3:6])
+            rot = matrix_rotvec(Rp @ np.swapaxes(Rm, 1, 2))
+            e = np.concatenate([pred[:, :3] - y[:, :3], rot], axis=1)
+        else:
+            e = pred - y
+        return (e / self.sigma)[mask]
+
+    def residual(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
+        R, t = self.device(z)
+        return self.residual_of(self.predict_from(self.chain(self.full_params(z)), R, t))
+
+    def jacobian(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Central differences of :meth:`residual` (one chain evaluation pair per chain parameter;
+        the device frame's columns reuse the chain at ``z``)."""
+        h = _FD_STEP
+        R, t = self.device(z)
+        x = self.full_params(z)
+        base = self.chain(x)
+        J = np.empty((int(self.mask.sum()), self.n_z))
+        for k in range(6):
+            e = np.zeros(self.n_z)
+            e[k] = h
+            cols = []
+            for s in (1.0, -1.0):
+                Rk, tk = self.device(z + s * e)
+                cols.append(self.residual_of(self.predict_from(base, Rk, tk)))
+            J[:, k] = (cols[0] - cols[1]) / (2 * h)
+        for c, j in enumerate(self.chain_index):
+            xp, xm = x.copy(), x.copy()
+            xp[j] += h
+            xm[j] -= h
+            J[:, 6 + c] = (self.residual_of(self.predict_from(self.chain(xp), R, t))
+                           - self.residual_of(self.predict_from(self.chain(xm), R, t))) / (2 * h)
+        return J
+
+    def scales(self) -> NDArray[np.float64]:
+        """Metres per unit of each ``z`` entry (angles by the chain's lever arm), for ranks."""
+        s = np.asarray(self.full.param_scales, dtype=float)
+        return np.concatenate([np.full(3, self.full.angle_scale_m), np.ones(3), s[self.chain_index]])
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return DEVICE_NAMES + tuple(self.full.param_names[j] for j in self.chain_index)
+
+
+def _device_columns(full: SerialModel, q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Jacobian (m, r, 6) of the measurement w.r.t. a small motion of the frame it is expressed in."""
+    m = q.shape[0]
+    if full.measurement == "pose":
+        p = full.flange(q)[:, None, :3, 3]
+    else:
+        p = full.measure(q).reshape(m, -1, 3)
+    k = p.shape[1]
+    J = np.zeros((m, k, 3, 6))
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = 1.0
+        J[:, :, :, i] = np.cross(e, p)
+        J[:, :, i, 3 + i] = 1.0
+    J = J.reshape(m, 3 * k, 6)
+    if full.measurement == "pose":
+        rot = np.zeros((m, 3, 6))
+        rot[:, :, :3] = np.eye(3)
+        J = np.concatenate([J, rot], axis=1)
+    return J
+
+
+def _split_chain_set(full: SerialModel, design: IdentifiabilityReport) -> tuple[list[int], list[str], list[str]]:
+    """The design's base parameters the device frame leaves identifiable, those it makes dependent,
+    and the base-frame parameters it absorbs (from a pivoted QR on the design's random poses)."""
+    from scipy.linalg import qr
+
+    names = full.param_names
+    absorbed = [n for n in names if n.startswith("base_")]
+    cand = [int(j) for j in design.base_index if not names[j].startswith("base_")]
+    q = full.random_poses(design.n_poses, np.random.default_rng(design.seed))
+    w = 1.0 / np.asarray(full.noise_std, dtype=float)
+    D = (_device_columns(full, q) * w[None, :, None]).reshape(-1, 6)
+    D[:, :3] /= full.angle_scale_m
+    Jc = (full.jacobian(q)[:, :, cand] * w[None, :, None]).reshape(-1, len(cand))
+    Jc = Jc / np.asarray(full.param_scales, dtype=float)[cand]
+    # Project out the device frame, then rank the rest (a dependent parameter leaves ~0 behind).
+    Qd, _ = np.linalg.qr(D)
+    resid = Jc - Qd @ (Qd.T @ Jc)
+    _, Rr, piv = qr(resid, mode="economic", pivoting=True)
+    d = np.abs(np.diag(Rr))
+    ref = max(float(np.linalg.norm(Jc, axis=0).max()), 1e-300)
+    rank = int(np.sum(d > design.tol * ref))
+    kept = sorted(cand[i] for i in piv[:rank])
+    dependent = [names[cand[i]] for i in sorted(piv[rank:])]
+    return kept, dependent, absorbed
+
+
+def fit_problem(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float64]) -> FitProblem:
+    """Set up the fit of ``model`` on poses ``q`` (m, n) and measurements ``y`` (m, r; NaN unseen).
+
+    Raises
+    ------
+    InvalidInputError
+        A model that is not a serial chain, too few measured coordinates for the parameters.
+    NotIdentifiableError
+        The measured poses do not identify the parameters (the rank is too low).
+    """
+    full = model.full if isinstance(model, BaseParameterModel) else model
+    if not isinstance(full, SerialModel):
+        raise InvalidInputError(f"identify works on serial chains (DH, MDH, URDF robots); {model.name!r} "
+                                f"is a {type(full).__name__}.")
+    design = model.report if isinstance(model, BaseParameterModel) else identifiability_report(full)
+    kept, dependent, absorbed = _split_chain_set(full, design)
+    mask = np.isfinite(y)
+    n_res, n_z = int(mask.sum()), 6 + len(kept)
+    if n_res <= n_z:
+        per = 6 if full.measurement == "pose" else y.shape[1]
+        need = -(-(n_z + 1) // per)
+        raise InvalidInputError(
+            f"identify: {q.shape[0]} measured pose(s) give {n_res} coordinates for {n_z} parameters "
+            f"(6 of them the device frame); measure at least {need} poses.")
+    chain0 = (full.flange(q)[:, :3, 3][:, None] if full.measurement == "pose"
+              else full.measure(q).reshape(q.shape[0], -1, 3))
+    yp = y[:, :3].reshape(q.shape[0], 1, 3) if full.measurement == "pose" else y.reshape(q.shape[0], -1, 3)
+    seen = np.all(np.isfinite(yp), axis=2)
+    P, Y = chain0[seen], yp[seen]
+    if P.shape[0] < 3 or np.linalg.matrix_rank(P - P.mean(axis=0), tol=1e-9) < 2:
+        raise NotIdentifiableError("identify: the measured points lie on a line; the device frame "
+                                   "cannot be registered (measure poses spread in space).")
+    R0, t0 = kabsch(P, Y)
+    sigma = np.asarray(full.noise_std, dtype=float)
+    prob = FitProblem(full=full, design=design, chain_index=np.asarray(kept, dtype=np.int64),
+                      device_dependent=tuple(dependent), absorbed=tuple(absorbed), q=q, y=y, mask=mask,
+                      sigma=sigma, R0=R0, t0=t0)
+    _check_rank(prob)
+    return prob
+
+
+def _check_rank(prob: FitProblem) -> None:
+    from scipy.linalg import qr
+
+    J = prob.jacobian(np.zeros(prob.n_z)) / prob.scales()
+    _, Rr, piv = qr(J, mode="economic", pivoting=True)
+    d = np.abs(np.diag(Rr))
+    rank = int(np.sum(d > RANK_TOL * d[0])) if d.size and d[0] > 0 else 0
+    if rank < prob.n_z:
+        lost = ", ".join(prob.names[j] for j in sorted(piv[rank:])[:6])
+        raise NotIdentifiableError(
+            f"identify: the {prob.q.shape[0]} measured poses identify only {rank} of the {prob.n_z} "
+            f"parameters ({lost} not); measure more poses, e.g. designed with "
+            "optdesign solve ROBOT --measured MEASUREMENTS.csv.")
+
+
+@dataclass(frozen=True)
+class FitOutcome:
+    """The solution of :func:`solve_fit` (SI; ``z`` as in :class:`FitProblem`)."""
+
+    z: NDArray[np.float64]
+    residual: NDArray[np.float64]
+    jacobian: NDArray[np.float64]
+    covariance: NDArray[np.float64]
+    nfev: int
+    status: str
+    message: str
+
+
+def solve_fit(prob: FitProblem, loss: str = "linear", f_scale: float = 3.0,
+              max_nfev: int = 200) -> FitOutcome:
+    """Levenberg-Marquardt (``scipy.optimize.least_squares``) from the registered nominal robot.
+
+    A robust ``loss`` needs the trust-region solver (``method="trf"``): MINPACK's LM takes the
+    linear loss only. ``f_scale`` is in noise std (residuals are weighted).
+    """
+    from scipy.optimize import least_squares
+
+    z0 = np.zeros(prob.n_z)
+    method = "lm" if loss == "linear" else "trf"
+    kw: dict[str, Any] = {} if loss == "linear" else {"loss": loss, "f_scale": f_scale}
+    sol = least_squares(prob.residual, z0, jac=prob.jacobian, method=method, x_scale="jac",
+                        xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev, **kw)
+    J = prob.jacobian(sol.x)
+    s = prob.scales()
+    Js = J / s
+    U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    if sv[-1] <= RANK_TOL * sv[0]:
+        raise NotIdentifiableError("identify: the information matrix is singular at the identified "
+                                   "parameters; measure more poses.")
+    cov = (Vt.T / sv ** 2) @ Vt / np.outer(s, s)
+    ok = sol.status > 0
+    status = "converged" if ok else "user_limit"
+    msg = (f"{'Levenberg-Marquardt' if method == 'lm' else 'trust-region (robust loss ' + loss + ')'}: "
+           f"{sol.message}")
+    return FitOutcome(z=sol.x, residual=prob.residual(sol.x), jacobian=J, covariance=cov,
+                      nfev=int(sol.nfev), status=status, message=msg)
