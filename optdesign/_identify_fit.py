@@ -15,6 +15,7 @@ reduction is). ``R = R0 exp([w])``: the fit works on the small rotation ``w`` an
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,6 +52,15 @@ def matrix_rotvec(R: NDArray[np.float64]) -> NDArray[np.float64]:
     from scipy.spatial.transform import Rotation
 
     return Rotation.from_matrix(np.asarray(R, dtype=float)).as_rotvec()
+
+
+def _rodrigues(w: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation matrix of one rotation vector (faster than scipy for a single one)."""
+    th = float(np.linalg.norm(w))
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if th < 1e-12:
+        return np.eye(3) + K
+    return np.eye(3) + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / th ** 2) * (K @ K)
 
 
 def kabsch(P: NDArray[np.float64], Y: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -94,7 +104,16 @@ class FitProblem:
 
     def device(self, z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The device frame ``(R, t)`` of ``z``: robot frame -> device frame."""
-        return self.R0 @ rotvec_matrix(z[:3]), self.t0 + z[3:6]
+        return self.R0 @ _rodrigues(z[:3]), self.t0 + z[3:6]
+
+    def recentred(self, z: NDArray[np.float64]) -> tuple["FitProblem", NDArray[np.float64]]:
+        """The same problem with ``R0 <- R(z)``, ``t0 <- t(z)``, and the same point there (``w = t = 0``)."""
+        import dataclasses
+
+        R, t = self.device(z)
+        z2 = z.copy()
+        z2[:6] = 0.0
+        return dataclasses.replace(self, R0=R, t0=t), z2
 
     def chain(self, x: NDArray[np.float64], q: NDArray[np.float64] | None = None) -> Any:
         """The robot's measured points (position: (m, k, 3)) or tool frames ((m, 4, 4)) at ``x``."""
@@ -130,29 +149,54 @@ class FitProblem:
         R, t = self.device(z)
         return self.residual_of(self.predict_from(self.chain(self.full_params(z)), R, t))
 
-    def jacobian(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Central differences of :meth:`residual` (one chain evaluation pair per chain parameter;
-        the device frame's columns reuse the chain at ``z``)."""
-        h = _FD_STEP
+    def shifted(self, x: NDArray[np.float64]) -> SerialModel:
+        """The chain with the deviations ``x`` moved into its nominal values: its (nominal-point)
+        analytic Jacobian is the Jacobian at ``x`` (each op still moves along its own axis)."""
+        import dataclasses
+
+        full = self.full
+        ops = tuple(dataclasses.replace(op, offset=op.offset + x[op.param]) if op.param >= 0 and x[op.param]
+                    else op for op in full.ops)
+        markers = full.markers
+        if full.marker_params:
+            k = full.markers.shape[0]
+            markers = np.asarray(full.markers) + x[full.n_params - 3 * k:].reshape(k, 3)
+        return dataclasses.replace(full, ops=ops, markers=markers, _cache={})
+
+    def jacobian(self, z: NDArray[np.float64], exact: bool = True) -> NDArray[np.float64]:
+        """Jacobian of :meth:`residual`, analytic.
+
+        The chain's columns are the shifted chain's (:meth:`shifted`; with ``exact=False`` the
+        nominal chain's, whose columns differ by the relative size of the deviations, ~1e-3:
+        enough for the solver's steps, not for the covariance), turned into the device frame.
+        The device frame's columns are those of a small rotation after ``R`` (``R [e_i]x p``) and
+        of the translation; at ``w = 0`` (:func:`solve_fit` re-centres there) they are exact. The
+        rotation residual's derivative is the small rotation itself, to first order in the residual.
+        """
         R, t = self.device(z)
         x = self.full_params(z)
-        base = self.chain(x)
-        J = np.empty((int(self.mask.sum()), self.n_z))
-        for k in range(6):
-            e = np.zeros(self.n_z)
-            e[k] = h
-            cols = []
-            for s in (1.0, -1.0):
-                Rk, tk = self.device(z + s * e)
-                cols.append(self.residual_of(self.predict_from(base, Rk, tk)))
-            J[:, k] = (cols[0] - cols[1]) / (2 * h)
-        for c, j in enumerate(self.chain_index):
-            xp, xm = x.copy(), x.copy()
-            xp[j] += h
-            xm[j] -= h
-            J[:, 6 + c] = (self.residual_of(self.predict_from(self.chain(xp), R, t))
-                           - self.residual_of(self.predict_from(self.chain(xm), R, t))) / (2 * h)
-        return J
+        chain = self.chain(x)
+        m = self.q.shape[0]
+        p = chain[:, None, :3, 3] if self.full.measurement == "pose" else chain   # (m, k, 3)
+        k = p.shape[1]
+        Jdev = np.zeros((m, k, 3, 6))
+        for i in range(3):
+            e = np.zeros(3)
+            e[i] = 1.0
+            Jdev[:, :, :, i] = np.cross(e, p) @ R.T
+        Jdev[:, :, :, 3:] = np.eye(3)
+        Jdev = Jdev.reshape(m, 3 * k, 6)
+        if self.full.measurement == "pose":
+            rot = np.zeros((m, 3, 6))
+            rot[:, :, :3] = R
+            Jdev = np.concatenate([Jdev, rot], axis=1)
+        model = self.shifted(x) if exact else self.full
+        Jc = model.jacobian(self.q)[:, :, self.chain_index]          # (m, r, c), robot frame
+        r, c = Jc.shape[1], Jc.shape[2]
+        # Every block of 3 rows (a marker, the tool position, the tool rotation) turns with R.
+        Jd = np.einsum("ij,mbjc->mbic", R, Jc.reshape(m, r // 3, 3, c)).reshape(m, r, c)
+        J = np.concatenate([Jdev, Jd], axis=2) / self.sigma[None, :, None]
+        return J[self.mask]
 
     def scales(self) -> NDArray[np.float64]:
         """Metres per unit of each ``z`` entry (angles by the chain's lever arm), for ranks."""
@@ -256,7 +300,7 @@ def fit_problem(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.flo
 def _check_rank(prob: FitProblem) -> None:
     from scipy.linalg import qr
 
-    J = prob.jacobian(np.zeros(prob.n_z)) / prob.scales()
+    J = prob.jacobian(np.zeros(prob.n_z), exact=False) / prob.scales()
     _, Rr, piv = qr(J, mode="economic", pivoting=True)
     d = np.abs(np.diag(Rr))
     rank = int(np.sum(d > RANK_TOL * d[0])) if d.size and d[0] > 0 else 0
@@ -279,6 +323,7 @@ class FitOutcome:
     nfev: int
     status: str
     message: str
+    problem: FitProblem
 
 
 def solve_fit(prob: FitProblem, loss: str = "linear", f_scale: float = 3.0,
@@ -293,9 +338,10 @@ def solve_fit(prob: FitProblem, loss: str = "linear", f_scale: float = 3.0,
     z0 = np.zeros(prob.n_z)
     method = "lm" if loss == "linear" else "trf"
     kw: dict[str, Any] = {} if loss == "linear" else {"loss": loss, "f_scale": f_scale}
-    sol = least_squares(prob.residual, z0, jac=prob.jacobian, method=method, x_scale="jac",
-                        xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev, **kw)
-    J = prob.jacobian(sol.x)
+    sol = least_squares(prob.residual, z0, jac=lambda z: prob.jacobian(z, exact=False), method=method,
+                        x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev, **kw)
+    prob, z = prob.recentred(sol.x)
+    J = prob.jacobian(z)
     s = prob.scales()
     Js = J / s
     U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
@@ -307,5 +353,5 @@ def solve_fit(prob: FitProblem, loss: str = "linear", f_scale: float = 3.0,
     status = "converged" if ok else "user_limit"
     msg = (f"{'Levenberg-Marquardt' if method == 'lm' else 'trust-region (robust loss ' + loss + ')'}: "
            f"{sol.message}")
-    return FitOutcome(z=sol.x, residual=prob.residual(sol.x), jacobian=J, covariance=cov,
-                      nfev=int(sol.nfev), status=status, message=msg)
+    return FitOutcome(z=z, residual=prob.residual(z), jacobian=J, covariance=cov,
+                      nfev=int(sol.nfev), status=status, message=msg, problem=prob)

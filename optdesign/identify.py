@@ -365,6 +365,7 @@ def identify(robot: KinematicModel | str | Path, measurements: Any, *, loss: str
     table = _table(model, measurements, "measurements")
     prob = fit_problem(model, table.q, table.y)
     fit = solve_fit(prob, loss=loss, f_scale=float(f_scale))
+    prob = fit.problem   # re-centred on the identified device frame
     n_res = fit.residual.size
     factor = float(math.sqrt(float(fit.residual @ fit.residual) / (n_res - prob.n_z)))
     std_all = np.sqrt(np.diag(fit.covariance))
