@@ -8,8 +8,9 @@ targets ``x`` given with their nominal joint values as the start. For a pose mea
 tool frame's orientation is matched too. Both models live in the robot's frame (the calibrated
 file keeps the nominal base; the device frame is not involved).
 
-The solve is Newton on all targets at once: the joint Jacobian of every target by central
-differences (2n batched evaluations of the model), the minimum-norm step
+The solve is Newton on all targets at once: the joint Jacobian of every target analytic and
+batched (the model's own screw Jacobian, on a copy of the chain whose parameters are the joint
+values), the minimum-norm step
 ``dq = J^T (J J^T)^-1 r`` (a redundant arm stays near its nominal joint values), a few steps.
 """
 
@@ -98,10 +99,46 @@ def _error(p: NDArray[np.float64], target: NDArray[np.float64]) -> NDArray[np.fl
     return np.concatenate([p[:, :3] - target[:, :3], matrix_rotvec(R @ np.swapaxes(Rt, 1, 2))], axis=1)
 
 
+def _joint_model(model: KinematicModel, marker: int) -> Any:
+    """The chain with one parameter per joint, on the joint's own op, and only ``marker``: its
+    parameter Jacobian is the joint Jacobian (a joint's value and its offset enter the same op),
+    analytic and batched. None when a joint drives several ops (mimic joints): then differences."""
+    import dataclasses
+
+    full = getattr(model, "full", model)
+    if not hasattr(full, "ops"):
+        return None
+    joints = [op.joint for op in full.ops if op.joint >= 0]
+    if sorted(joints) != list(range(full.n_joints)) or any(
+            op.joint >= 0 and op.joint_scale != 1.0 for op in full.ops):
+        return None
+    ops = tuple(dataclasses.replace(op, param=op.joint if op.joint >= 0 else -1) for op in full.ops)
+    markers = np.asarray(full.markers)[marker:marker + 1] if full.measurement == "position" else full.markers
+    sig = np.asarray(full.noise_std)[:6] if full.measurement == "pose" else np.asarray(full.noise_std)[:3]
+    return dataclasses.replace(full, ops=ops, param_names=tuple(f"j{i}" for i in range(full.n_joints)),
+                               param_kinds=tuple("angle" if t == "revolute" else "length"
+                                                 for t in full.joint_types),
+                               markers=markers, marker_params=False, noise_std=sig, _cache={})
+
+
+def _joint_jacobian(model: KinematicModel, jm: Any, q: NDArray[np.float64], target: NDArray[np.float64],
+                    marker: int) -> NDArray[np.float64]:
+    if jm is not None:
+        return jm.jacobian(q)
+    n = q.shape[1]
+    J = np.empty((q.shape[0], 3 if target.shape[1] == 3 else 6, n))
+    for j in range(n):
+        dq = np.zeros(n)
+        dq[j] = _H
+        J[:, :, j] = (_error(_point(model, q + dq, marker), target)
+                      - _error(_point(model, q - dq, marker), target)) / (2 * _H)
+    return J
+
+
 def _newton(model: KinematicModel, q0: NDArray[np.float64], target: NDArray[np.float64], marker: int,
             tol: float, max_iter: int) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
     q = q0.copy()
-    n = q.shape[1]
+    jm = _joint_model(model, marker)
     r = _error(_point(model, q, marker), target)
     it = 0
     for it in range(1, max_iter + 1):
@@ -109,12 +146,7 @@ def _newton(model: KinematicModel, q0: NDArray[np.float64], target: NDArray[np.f
         if active.size == 0:
             return q, r, it - 1
         qa = q[active]
-        J = np.empty((active.size, r.shape[1], n))
-        for j in range(n):
-            dq = np.zeros(n)
-            dq[j] = _H
-            J[:, :, j] = (_error(_point(model, qa + dq, marker), target[active])
-                          - _error(_point(model, qa - dq, marker), target[active])) / (2 * _H)
+        J = _joint_jacobian(model, jm, qa, target[active], marker)
         JJt = J @ np.swapaxes(J, 1, 2) + 1e-14 * np.eye(r.shape[1])
         step = np.einsum("kji,kj->ki", J, np.linalg.solve(JJt, r[active][:, :, None])[:, :, 0])
         q[active] = qa - step

@@ -26,6 +26,7 @@ from ._validation import AnyOf, Instance, Options, Real, StrPath, validate_param
 from .errors import InvalidInputError
 from .formats.measurements import MeasurementTable, as_table, parse_measurements
 from .models import KinematicModel
+from .models.spatial import SerialModel
 
 __all__ = ["identify", "IdentifyResult", "GeometricValue", "format_identify", "read_measurements",
            "OUTLIER_THRESHOLD", "LOSSES"]
@@ -274,18 +275,42 @@ def _position_errors(prob: FitProblem, pred: NDArray[np.float64], y: NDArray[np.
     return np.linalg.norm(d.reshape(m, -1, 3), axis=2)
 
 
+def _snooping(J: NDArray[np.float64], e: NDArray[np.float64], threshold: float) -> dict[int, float]:
+    """Iterative data snooping on a least-squares fit (residuals ``e`` in noise std, Jacobian ``J``).
+
+    The coordinate of largest |studentised residual| ``e_i / sqrt(1 - h_ii)`` above ``threshold``
+    is set aside, the fit is updated without it (one Gauss-Newton step: the model is linear at
+    this scale), and the rest is tested again: one blunder no longer drags good coordinates over
+    the threshold. Returns coordinate -> its studentised residual (predicted, for those set aside).
+    """
+    keep = np.ones(e.size, dtype=bool)
+    flagged: dict[int, float] = {}
+    while True:
+        Jk = J[keep]
+        C = np.linalg.pinv(Jk.T @ Jk)
+        r = e - J @ (C @ (Jk.T @ e[keep]))                  # residuals of the fit on the kept rows
+        h = np.einsum("ij,jk,ik->i", J, C, J)
+        t = np.where(keep, r / np.sqrt(np.clip(1.0 - h, 1e-12, None)), r / np.sqrt(1.0 + h))
+        for i in flagged:
+            flagged[i] = float(t[i])
+        cand = np.where(keep, np.abs(t), -1.0)
+        i = int(np.argmax(cand))
+        if cand[i] <= threshold or keep.sum() - 1 <= J.shape[1]:
+            return flagged
+        keep[i] = False
+        flagged[i] = float(t[i])
+
+
 def _outliers(prob: FitProblem, fit: FitOutcome, table: MeasurementTable,
               threshold: float) -> tuple[dict[str, Any], ...]:
-    J, e = fit.jacobian, fit.residual
-    h = np.einsum("ij,jk,ik->i", J, fit.covariance, J)   # leverage of each coordinate
-    t = e / np.sqrt(np.clip(1.0 - h, 1e-12, None))
+    flagged = _snooping(fit.jacobian, fit.residual, threshold)
     names = np.broadcast_to(np.asarray(prob.full.meas_names), prob.mask.shape)[prob.mask]
     poses = np.broadcast_to(np.arange(prob.mask.shape[0])[:, None], prob.mask.shape)[prob.mask]
-    first_row = {int(p): int(np.flatnonzero(table.row_pose == p)[0]) + 1 for p in np.unique(poses)}
     out = []
-    for i in np.flatnonzero(np.abs(t) > threshold):
-        out.append({"pose": int(poses[i]) + 1, "row": first_row[int(poses[i])],
-                    "coordinate": str(names[i]), "studentised": float(t[i])})
+    for i in sorted(flagged):
+        p = int(poses[i])
+        out.append({"pose": p + 1, "row": int(np.flatnonzero(table.row_pose == p)[0]) + 1,
+                    "coordinate": str(names[i]), "studentised": flagged[i]})
     return tuple(out)
 
 
@@ -362,6 +387,9 @@ def identify(robot: KinematicModel | str | Path, measurements: Any, *, loss: str
     """
     t0 = time.perf_counter()
     model, _ = _load(robot)
+    if not isinstance(getattr(model, "full", model), SerialModel):
+        raise InvalidInputError(f"identify works on serial chains (DH, MDH, URDF robots); {model.name!r} "
+                                f"is a {type(getattr(model, 'full', model)).__name__}.")
     table = _table(model, measurements, "measurements")
     prob = fit_problem(model, table.q, table.y)
     fit = solve_fit(prob, loss=loss, f_scale=float(f_scale))
@@ -387,8 +415,8 @@ def identify(robot: KinematicModel | str | Path, measurements: Any, *, loss: str
         residual_rms_m=float(np.sqrt(np.mean(v ** 2))), residual_max_m=float(np.max(v)),
         pose_residual_m=np.nanmax(np.where(np.isfinite(err), err, -np.inf), axis=1),
         outliers=_outliers(prob, fit, table, float(outlier_threshold)),
-        outlier_test=(f"|studentised residual| > {float(outlier_threshold):g} (residual / "
-                      "(noise std * sqrt(1 - leverage)), the design's noise model)"),
+        outlier_test=(f"|studentised residual| > {float(outlier_threshold):g} (residual / (noise std * "
+                      "sqrt(1 - leverage)), the design's noise model; iterative data snooping)"),
         fixed=tuple(_fixed(prob)), validation=held, nfev=fit.nfev,
         elapsed_s=time.perf_counter() - t0, model=model, problem=prob)
 

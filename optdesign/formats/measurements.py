@@ -126,10 +126,6 @@ def parse_measurements(header: list[str], rows: list[list[str]], joint_names: Se
     header = [h.strip() for h in header]
     if len(set(header)) != len(header):
         raise InvalidInputError(f"Measurement file {where}: a column name appears twice in {header}.")
-    missing = [c for c in POSITION_COLUMNS if c not in header]
-    if missing:
-        raise InvalidInputError(f"Measurement file {where}: missing measured column(s) {', '.join(missing)} "
-                                "(the measured position, metres).")
     has_rot = [c in header for c in ROTATION_COLUMNS]
     if kind == "pose" and not all(has_rot):
         raise InvalidInputError(f"Measurement file {where}: the robot measures the tool pose; add the "
@@ -142,6 +138,10 @@ def parse_measurements(header: list[str], rows: list[list[str]], joint_names: Se
     if not rows:
         raise InvalidInputError(f"Measurement file {where} has no data rows.")
     jidx, deg = _joint_columns(header, joint_names, where)
+    missing = [c for c in POSITION_COLUMNS if c not in header]
+    if missing:
+        raise InvalidInputError(f"Measurement file {where}: missing measured column(s) {', '.join(missing)} "
+                                "(the measured position, metres).")
     data = _numbers(rows, len(header), where)
     q_rows = data[:, jidx]
     if deg:
