@@ -29,7 +29,7 @@ def harness():
 
 
 def test_the_seven_scripts_moved_and_nothing_is_left_behind():
-    assert [p.name for p in SCRIPTS] == ["bench_import.py", "bench_nlp.py", "bench_parallel_seeds.py",
+    assert [p.name for p in SCRIPTS] == ["bench_identify.py", "bench_import.py", "bench_nlp.py", "bench_parallel_seeds.py",
                                          "bench_patterns.py", "bench_select.py", "bench_spatial_design.py",
                                          "bench_spatial_jacobian.py"]
     assert not list((ROOT / "benchmarks").glob("bench_*.py"))
