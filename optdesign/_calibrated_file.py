@@ -98,10 +98,13 @@ def calibrated_toml(res: Any, robot_path: str | Path, nominal_ref: str, out_dir:
                                 f"kind {kind!r} (the identified values are in the report and --json).")
     values = {g.name: g for g in res.geometry}
     n = len(robot["a_m"])
-    for g in res.geometry:
-        if g.param.startswith("dbeta_") and g.deviation != 0.0:
-            raise InvalidInputError(f"{where}: the identified {g.param} has no key in a modified-DH file "
-                                    "(it is in the report and --json).")
+    if any(g.param.startswith("dbeta_") for g in res.geometry):
+        old = robot.pop("beta_deg", None)
+        old_rad = robot.pop("beta_rad", None)
+        beta = np.radians(old) if old is not None else (np.asarray(old_rad, float) if old_rad is not None
+                                                       else np.zeros(n))
+        robot["beta_deg"] = [math.degrees(values[f"beta_{k}"].identified) if f"beta_{k}" in values
+                             else math.degrees(float(beta[k - 1])) for k in range(1, n + 1)]
     col = {"a_m": "a_", "d_m": "d_"}
     for key, stem in col.items():
         robot[key] = [float(values[f"{stem}{k}"].identified) if f"{stem}{k}" in values

@@ -31,6 +31,7 @@ DH and modified DH (``kind = "dh"`` or ``"mdh"``)::
     base_xyz_m = [0, 0, 0]                       # optional nominal base placement,
     base_rpy_deg = [0, 0, 0]                     #   URDF convention Rz(y) Ry(p) Rx(r)
     dbeta_joints = [3, 4]                        # mdh only: Hayati dbeta instead of dd
+    beta_deg = [0, 0, 0.01, 0, 0, 0]             # mdh only: nominal Hayati angle of those joints
 
     [measurement]
     kind = "position"                # or "pose"
@@ -210,6 +211,9 @@ def _names(val: Any, key: str, where: str) -> tuple[str, ...]:
 def _identifiable(model: KinematicModel, opts: SerialOptions) -> KinematicModel:
     """The model on its identifiable base parameters, unless the file says ``identifiable = false``."""
     if not opts.identifiable:
+        if opts.fixed:
+            raise RobotFileError(f"{opts.name}: 'fixed' in [parameters] holds parameters out of the "
+                                 "identifiable reduction; it needs identifiable = true.")
         return model
     from ..models.identifiability import identifiable_model
 
@@ -290,7 +294,7 @@ def _joint_types(robot: dict[str, Any], n: int, where: str) -> tuple[str, ...]:
 
 def _build_dh(convention: str, cfg: dict[str, Any], where: str) -> KinematicModel:
     robot = table(cfg, "robot", where)
-    keys = _DH_KEYS | ({"dbeta_joints"} if convention == "modified" else set())
+    keys = _DH_KEYS | ({"dbeta_joints", "beta_deg", "beta_rad"} if convention == "modified" else set())
     check_keys(robot, keys, where, "robot")
     opts = serial_options(cfg, where)
     for key in ("a_m", "d_m"):
@@ -309,7 +313,9 @@ def _build_dh(convention: str, cfg: dict[str, Any], where: str) -> KinematicMode
     if not isinstance(dbeta, list):
         raise RobotFileError(f"{where}: 'dbeta_joints' must be a list of joint numbers (1..{n}).")
     meas = opts.measurement
-    cb, types = build_chain(convention, a, alpha, d, theta, types, dbeta, meas.base, meas.base_params, where)
+    beta = angles(robot, "beta", n, where, required=False) if convention == "modified" else None
+    cb, types = build_chain(convention, a, alpha, d, theta, types, dbeta, meas.base, meas.base_params, where,
+                            beta=beta)
     return _finish(cb, opts, joint_names(robot, n, where), types, lo, hi)
 
 

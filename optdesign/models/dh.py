@@ -66,10 +66,12 @@ def check_table(a: Any, alpha: Any, d: Any, theta: Any, types: Sequence[str] | N
 
 def build_chain(convention: str, a: Any, alpha: Any, d: Any, theta_offset: Any,
                 joint_types: Sequence[str] | None, dbeta_joints: Sequence[int], base: Any,
-                base_params: bool, where: str) -> tuple[ChainBuilder, tuple[str, ...]]:
+                base_params: bool, where: str, beta: Any = None) -> tuple[ChainBuilder, tuple[str, ...]]:
     """The ops and parameters of a DH (``convention="standard"``) or modified-DH chain.
 
-    Returns the open :class:`ChainBuilder` (close it with ``finish``) and the joint types.
+    ``beta`` (rad, one per joint, modified DH) is the nominal Hayati angle of the ``dbeta_joints``
+    (a calibrated robot's identified tilt); 0 elsewhere. Returns the open :class:`ChainBuilder`
+    (close it with ``finish``) and the joint types.
     """
     a, alpha, d, theta, types = check_table(a, alpha, d, theta_offset, joint_types, where)
     n = a.size
@@ -80,6 +82,12 @@ def build_chain(convention: str, a: Any, alpha: Any, d: Any, theta_offset: Any,
         hayati.add(int(j))
     if hayati and convention != "modified":
         raise RobotFileError(f"{where}: dbeta_joints is for the modified DH convention (kind = \"mdh\").")
+    beta = np.zeros(n) if beta is None else np.asarray(beta, dtype=float).reshape(-1)
+    if beta.size != n or not np.all(np.isfinite(beta)):
+        raise RobotFileError(f"{where}: beta must be {n} finite angles (one per joint).")
+    off = [k for k in range(1, n + 1) if beta[k - 1] != 0.0 and k not in hayati]
+    if off:
+        raise RobotFileError(f"{where}: a nonzero beta needs the joint in dbeta_joints (joint {off[0]}).")
     cb = ChainBuilder()
     cb.frame(np.eye(4) if base is None else np.asarray(base, dtype=float), "base" if base_params else None)
     for i in range(n):
@@ -97,7 +105,7 @@ def build_chain(convention: str, a: Any, alpha: Any, d: Any, theta_offset: Any,
         if convention == "standard":
             ops = [rz, tz, tx, rx]
         else:
-            ops = [rx, tx] + ([Op("rot", _Y, param=p_beta)] if p_beta >= 0 else []) + [rz, tz]
+            ops = [rx, tx] + ([Op("rot", _Y, offset=beta[i], param=p_beta)] if p_beta >= 0 else []) + [rz, tz]
         for op in ops:
             cb.add(op)
     return cb, types

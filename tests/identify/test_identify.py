@@ -181,3 +181,67 @@ def test_reported_std_is_the_designs_and_the_empirical_scatter(ur5_case):
     assert np.allclose(design / reported, 1.0, atol=0.05)
     raw = nl.std(axis=0, ddof=1) / reported
     assert np.all(np.abs(raw - 1.0) < 4 / math.sqrt(2 * (runs - 1)))
+
+
+POSE_ROBOT = """
+[robot]
+name = "ur5-pose"
+kind = "dh"
+a_m = [0.0, -0.425, -0.39225, 0.0, 0.0, 0.0]
+alpha_deg = [90, 0, 0, 90, -90, 0]
+d_m = [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823]
+base_xyz_m = [0.1, 0.2, 0.0]
+base_rpy_deg = [0, 0, 30]
+
+[measurement]
+kind = "pose"
+tool_xyz_m = [0.0, 0.05, 0.1]
+tool_rpy_deg = [10, 0, 0]
+noise_std_m = 2e-5
+noise_std_rad = 2e-5
+"""
+
+
+@pytest.mark.parametrize("robot", ["pose", "ur5-mdh"])
+def test_pose_and_hayati_robots_round_trip_through_the_calibrated_file(robot, tmp_path):
+    from scipy.spatial.transform import Rotation
+
+    if robot == "pose":
+        path = tmp_path / "pose.toml"
+        path.write_text(POSE_ROBOT)
+        name = None
+    else:
+        path, name = example_path(robot), robot
+    model = optdesign.load_robot(path)
+    truth = perturbed_robot(model, seed=1)
+    rng = np.random.default_rng(0)
+    q = model.random_poses(30, rng)
+    y = truth.measure(q, rng)
+    res = optdesign.identify(model, (q, y))
+    assert res.noise_factor == pytest.approx(2e-5 / model.noise_std[0], rel=0.3)
+    out = write_calibrated(res, path, tmp_path / "cal.toml", nominal_name=name)
+    cal = optdesign.load_robot(out)
+    D = device_matrix(calibration_of(out))
+    if robot == "pose":
+        T = cal.full.flange(q)
+        pred = np.concatenate([T[:, :3, 3] @ D[:3, :3].T + D[:3, 3],
+                               Rotation.from_matrix(D[:3, :3][None] @ T[:, :3, :3]).as_rotvec()], axis=1)
+    else:
+        pred = cal.measure(q) @ D[:3, :3].T + D[:3, 3]
+        assert any(g.param.startswith("dbeta_") and g.deviation != 0 for g in res.geometry)
+    assert np.max(np.abs(pred - res.predict(q))) < 1e-9
+    assert cal.param_names == model.param_names
+
+
+def test_fixed_parameters_must_exist_and_need_the_reduction(tmp_path):
+    text = example_path("ur5").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("identifiable = true", 'identifiable = true\nfixed = ["dd_9"]'))
+    with pytest.raises(optdesign.RobotFileError, match="dd_9"):
+        optdesign.load_robot(bad)
+    bad.write_text(text.replace("identifiable = true", 'identifiable = false\nfixed = ["dd_3"]'))
+    with pytest.raises(optdesign.RobotFileError, match="identifiable = true"):
+        optdesign.load_robot(bad)
+    ok = tmp_path / "ok.toml"
+    ok.write_text(text.replace("identifiable = true", 'identifiable = true\nfixed = ["da_2"]'))
+    assert "da_2" not in optdesign.load_robot(ok).param_names
