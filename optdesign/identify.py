@@ -83,6 +83,8 @@ class IdentifyResult:
     geometry : tuple of GeometricValue
     residual_rms_m, residual_max_m : float
         RMS and max over the measured points of the position residual's length.
+    residual_rms_rad : float or None
+        Pose measurement: RMS of the orientation residual's angle.
     pose_residual_m : ndarray (m,)
         Each pose's largest position residual.
     outliers : tuple of dict
@@ -113,6 +115,7 @@ class IdentifyResult:
     geometry: tuple[GeometricValue, ...]
     residual_rms_m: float
     residual_max_m: float
+    residual_rms_rad: float | None
     pose_residual_m: NDArray[np.float64]
     outliers: tuple[dict[str, Any], ...]
     outlier_test: str
@@ -137,6 +140,7 @@ class IdentifyResult:
             "device_std": {n: float(v) for n, v in zip(DEVICE_NAMES, self.device_std)},
             "geometry": [g.to_dict() for g in self.geometry],
             "residual_rms_m": self.residual_rms_m, "residual_max_m": self.residual_max_m,
+            "residual_rms_rad": self.residual_rms_rad,
             "pose_residual_m": np.asarray(self.pose_residual_m).tolist(),
             "outliers": list(self.outliers), "outlier_test": self.outlier_test,
             "fixed": list(self.fixed), "validation": self.validation,
@@ -301,6 +305,13 @@ def _snooping(J: NDArray[np.float64], e: NDArray[np.float64], threshold: float) 
         flagged[i] = float(t[i])
 
 
+def _rotation_rms(prob: FitProblem, fit: FitOutcome) -> float | None:
+    if prob.full.measurement != "pose":
+        return None
+    rot = (fit.residual.reshape(-1, 6)[:, 3:] * prob.sigma[3:]) if prob.mask.all() else None
+    return None if rot is None else float(np.sqrt(np.mean(np.sum(rot ** 2, axis=1))))
+
+
 def _outliers(prob: FitProblem, fit: FitOutcome, table: MeasurementTable,
               threshold: float) -> tuple[dict[str, Any], ...]:
     flagged = _snooping(fit.jacobian, fit.residual, threshold)
@@ -413,6 +424,7 @@ def identify(robot: KinematicModel | str | Path, measurements: Any, *, loss: str
         full_params=x, device_frame=D, device_std=std_all[:6], noise_factor=factor,
         geometry=_geometry(prob, x, std, std * factor),
         residual_rms_m=float(np.sqrt(np.mean(v ** 2))), residual_max_m=float(np.max(v)),
+        residual_rms_rad=_rotation_rms(prob, fit),
         pose_residual_m=np.nanmax(np.where(np.isfinite(err), err, -np.inf), axis=1),
         outliers=_outliers(prob, fit, table, float(outlier_threshold)),
         outlier_test=(f"|studentised residual| > {float(outlier_threshold):g} (residual / (noise std * "
@@ -450,7 +462,9 @@ def format_identify(res: IdentifyResult) -> str:
               f"{np.round(ypr[::-1], 6).tolist()} deg",
               f"  a-posteriori noise / design noise: {res.noise_factor:.3f}",
               f"  residual: RMS {res.residual_rms_m * 1e3:.4f} mm, max {res.residual_max_m * 1e3:.4f} mm "
-              f"(pose {int(np.argmax(res.pose_residual_m)) + 1})"]
+              f"(pose {int(np.argmax(res.pose_residual_m)) + 1})"
+              + ("" if res.residual_rms_rad is None else
+                 f"; orientation RMS {math.degrees(res.residual_rms_rad) * 1e3:.3f} mdeg")]
     if res.outliers:
         lines.append(f"  outliers ({res.outlier_test}):")
         for o in res.outliers:

@@ -223,6 +223,8 @@ def test_pose_and_hayati_robots_round_trip_through_the_calibrated_file(robot, tm
     cal = optdesign.load_robot(out)
     D = device_matrix(calibration_of(out))
     if robot == "pose":
+        # the orientation residual: about the noise angle sqrt(3) * 2e-5 rad (fewer for the fitted dof)
+        assert res.residual_rms_rad == pytest.approx(math.sqrt(3) * 2e-5, rel=0.3)
         T = cal.full.flange(q)
         pred = np.concatenate([T[:, :3, 3] @ D[:3, :3].T + D[:3, 3],
                                Rotation.from_matrix(D[:3, :3][None] @ T[:, :3, :3]).as_rotvec()], axis=1)
