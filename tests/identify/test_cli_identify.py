@@ -144,14 +144,19 @@ def test_api_bad_input_raises_invalid_input_error(tmp_path):
         optdesign.identify("paper-6dof", (np.zeros((20, 6)), np.zeros((20, 2))))
 
 
-def test_urdf_robots_identify_but_are_not_exported(tmp_path, capsys):
-    pytest.importorskip("pinocchio")
+def test_urdf_robots_are_written_back_as_a_corrected_urdf(tmp_path, capsys):
+    from optdesign.io.calibration import calibration_of, device_matrix
+
     model = optdesign.load_example("ur5-urdf")
-    q = model.random_poses(40, np.random.default_rng(0))
     truth = perturbed_robot(model, seed=2)
-    res = optdesign.identify(model, (q, truth.measure(q)))
-    assert res.residual_rms_m < 2e-6   # exact within the model up to the parameters it merges
-    meas = _meas(tmp_path, measurements_csv(model.joint_names, q, truth.measure(q), robot=model.name))
-    code, _, err = run(capsys, "identify", "--example", "ur5-urdf", "--measurements", str(meas), "--out",
-                       str(tmp_path / "c.toml"))
-    assert code == 2 and "DH and modified-DH" in err
+    q = model.random_poses(40, np.random.default_rng(0))
+    y = truth.measure(q, np.random.default_rng(1))
+    meas = _meas(tmp_path, measurements_csv(model.joint_names, q, y, robot=model.name))
+    out = tmp_path / "cal.toml"
+    code, _, err = run(capsys, "identify", "--example", "ur5-urdf", "--measurements", str(meas), "--out", str(out))
+    assert code == 0, err
+    assert (tmp_path / "cal.urdf").is_file()
+    cal = optdesign.load_robot(out)
+    D = device_matrix(calibration_of(out))
+    res = optdesign.identify(model, meas)
+    assert np.max(np.abs(cal.measure(q) @ D[:3, :3].T + D[:3, 3] - res.predict(q))) < 1e-9
