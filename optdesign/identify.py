@@ -465,6 +465,9 @@ def format_identify(res: IdentifyResult) -> str:
               f"(pose {int(np.argmax(res.pose_residual_m)) + 1})"
               + ("" if res.residual_rms_rad is None else
                  f"; orientation RMS {math.degrees(res.residual_rms_rad) * 1e3:.3f} mdeg")]
+    worst = np.argsort(-np.asarray(res.pose_residual_m))[:5]
+    lines.append("  largest per-pose residuals: " + ", ".join(
+        f"pose {i + 1} {res.pose_residual_m[i] * 1e3:.4f} mm" for i in worst) + " (all in --json)")
     if res.outliers:
         lines.append(f"  outliers ({res.outlier_test}):")
         for o in res.outliers:

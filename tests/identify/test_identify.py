@@ -122,6 +122,7 @@ def test_calibrated_file_reproduces_the_fitted_positions(ur5_case, tmp_path):
     err = np.linalg.norm(res.predict(q) - y, axis=1)
     assert res.residual_rms_m == pytest.approx(np.sqrt(np.mean(err ** 2)), rel=1e-9)
     assert res.residual_max_m == pytest.approx(err.max(), rel=1e-9)
+    assert np.allclose(res.pose_residual_m, err, rtol=1e-9, atol=0)
     # the calibrated robot keeps the nominal reduction: the same base parameters to design on
     assert cal.param_names == model.param_names
 
