@@ -36,6 +36,10 @@ DEVICE_NAMES = ("device_rx", "device_ry", "device_rz", "device_x", "device_y", "
 #: Central-difference step of the Jacobians (m or rad), as in the Monte-Carlo identification.
 _FD_STEP = 1e-6
 
+#: The nominal robot registered on the data further than this (RMS, m) is not the measured robot:
+#: geometric errors are millimetres; a wrong robot, millimetres in x_m or a joint order is metres.
+MAX_REGISTRATION_RMS_M = 0.05
+
 #: Relative rank tolerance (on the column-scaled, noise-weighted Jacobian).
 RANK_TOL = 1e-8
 
@@ -289,6 +293,12 @@ def fit_problem(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.flo
         raise NotIdentifiableError("identify: the measured points lie on a line; the device frame "
                                    "cannot be registered (measure poses spread in space).")
     R0, t0 = kabsch(P, Y)
+    rms = float(np.sqrt(np.mean(np.sum((P @ R0.T + t0 - Y) ** 2, axis=1))))
+    if rms > MAX_REGISTRATION_RMS_M:
+        raise InvalidInputError(
+            f"identify: the nominal {model.name!r} registered on the measurements is {rms:.3g} m RMS away "
+            f"(more than {MAX_REGISTRATION_RMS_M:g} m): the measurements are of another robot, in other "
+            "units than metres, or with the joints in another order.")
     sigma = np.asarray(full.noise_std, dtype=float)
     prob = FitProblem(full=full, design=design, chain_index=np.asarray(kept, dtype=np.int64),
                       device_dependent=tuple(dependent), absorbed=tuple(absorbed), q=q, y=y, mask=mask,

@@ -110,15 +110,45 @@ def _good_rows(n: int, seed: int = 0) -> str:
     return measurements_csv(model.joint_names, q, perturbed_robot(model, 0).measure(q), robot="ur5")
 
 
+def _scaled(text: str, k: float) -> str:
+    """The same file with the measured positions multiplied by ``k`` (millimetres under x_m)."""
+    lines = text.splitlines()
+    out = []
+    for line in lines:
+        if line.startswith("#") or line.startswith("shoulder"):
+            out.append(line)
+            continue
+        v = line.split(",")
+        out.append(",".join(v[:6] + [repr(float(x) * k) for x in v[6:]]))
+    return "\n".join(out) + "\n"
+
+
+def _two_joints_rows(n: int) -> str:
+    """Real UR5 measurements where only the first two joints move: too little to identify the rest."""
+    model = optdesign.load_example("ur5")
+    q = np.zeros((n, 6))
+    q[:, :2] = np.random.default_rng(1).uniform(-2, 2, (n, 2))
+    return measurements_csv(model.joint_names, q, perturbed_robot(model, 0).measure(q), robot="ur5")
+
+
+def _other_robot_rows(n: int) -> str:
+    """Puma 560 measurements under the UR5's joint names (no robot line)."""
+    puma = optdesign.load_example("puma560")
+    q = puma.random_poses(n, np.random.default_rng(0))
+    ur5 = optdesign.load_example("ur5")
+    return measurements_csv(ur5.joint_names, q, puma.measure(q)[:, :3] + 1.0)
+
+
 @pytest.mark.parametrize("make, what", [
     (lambda: _good_rows(30).replace("x_m", "x_mm"), "unknown column(s) x_mm"),
     (lambda: _good_rows(30).replace("wrist_3,", "tool_roll,", 1), "unknown column(s) tool_roll"),
     (lambda: _good_rows(30).replace("# robot: ur5", "# robot: puma560"), "of robot 'puma560'"),
     (lambda: UR5_HEAD + ",x_m,y_m,z_m\n" + "0,0,0,0,0,0,nan,0,0\n" * 3, "non-finite"),
     (lambda: _good_rows(8), "measure at least"),
-    (lambda: UR5_HEAD + ",x_m,y_m,z_m\n" + "".join(
-        f"{a},0,0,0,0,0,{np.cos(a)},{np.sin(a)},0.1\n" for a in np.linspace(0, 3, 40)), "identify only"),
+    (lambda: _two_joints_rows(40), "identify only"),
     (lambda: UR5_HEAD + ",x_m,y_m\n0,0,0,0,0,0,1,2\n", "missing measured column"),
+    (lambda: _scaled(_good_rows(30), 1000.0), "in other units than metres"),
+    (lambda: _other_robot_rows(30), "of another robot"),
     (lambda: UR5_HEAD + ",marker,x_m,y_m,z_m\n0,0,0,0,0,0,2,1,2,3\n", "marker 2 is not one of 1..1"),
     (lambda: UR5_HEAD + ",x_m,y_m,z_m,rx_rad,ry_rad,rz_rad\n0,0,0,0,0,0,1,2,3,0,0,0\n", "pose measurement"),
 ])
