@@ -154,6 +154,13 @@ def _newton(model: KinematicModel, q0: NDArray[np.float64], target: NDArray[np.f
     return q, r, it
 
 
+def _floats(val: Any, what: str) -> NDArray[np.float64]:
+    try:
+        return np.array(val, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"compensate: '{what}' must be an array of numbers.") from None
+
+
 def nominal_of(calibrated: str | Path) -> KinematicModel:
     """The nominal robot a calibrated robot file names in its ``[calibration]`` table."""
     from .io import load_robot
@@ -242,9 +249,9 @@ def compensate(calibrated: KinematicModel | str | Path, targets: Any, *, nominal
     if isinstance(targets, (str, Path)):
         q_nom, xyz = read_targets(cal, targets)
     else:
-        q_nom, xyz = np.array(targets, dtype=float), None
+        q_nom, xyz = _floats(targets, "targets"), None
     if positions is not None:
-        xyz = np.array(positions, dtype=float)
+        xyz = _floats(positions, "positions")
     if q_nom.ndim != 2 or q_nom.shape[1] != cal.n_joints or not np.all(np.isfinite(q_nom)):
         raise InvalidInputError(f"compensate: targets must be finite (N, {cal.n_joints}) joint values.")
     k = int(np.asarray(getattr(getattr(cal, "full", cal), "markers", np.zeros((1, 3)))).shape[0])

@@ -40,6 +40,8 @@ def _baselines() -> dict:
         "fewest_poses": (("paper-2dof", 2e-4), {"method": "exchange", "max_poses": 8, "seed": 0}),
         "available_methods": ((), {}),
         "list_examples": ((), {}),
+        "identify": (("ur5", "ur5-measured"), {}),
+        "compensate": ((optdesign.load_example("ur5"), np.zeros((3, 6))), {"nominal": "ur5"}),
         "Plan": ((np.zeros((3, 2)),), {}),
         "PlanarModel": (([0.3, 0.2], [-1, -1], [1, 1], 1e-4), {}),
     }
