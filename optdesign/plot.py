@@ -92,22 +92,28 @@ def _figure(width: float, height: float) -> Any:
     return Figure(figsize=(width, height), layout="constrained")
 
 
+def picture_writer(fig: Any, path: Path) -> Any:
+    """The function that renders ``fig`` into the file it is given, in the format of ``path``'s
+    suffix (for :func:`optdesign.formats.files.atomic_write` and ``atomic_write_all``).
+    ``bbox_inches="tight"`` keeps every label inside the picture (3-D axis labels escape
+    constrained layout)."""
+    fmt = path.suffix.lower().lstrip(".")
+    meta = {"Software": "optdesign"} if fmt == "png" else None
+    return lambda tmp: fig.savefig(tmp, format=fmt, dpi=110, bbox_inches="tight",
+                                   pad_inches=0.12, metadata=meta)
+
+
 def _save(fig: Any, path: Path | None) -> None:
     """Write ``fig`` to ``path`` atomically: a temporary file in the same folder, then a rename.
 
     A failed write (a full disk, an error while rendering) leaves any existing picture intact
-    and no partial file; a reader never sees a half-written one. ``bbox_inches="tight"``
-    keeps every label inside the picture (3-D axis labels escape constrained layout).
+    and no partial file; a reader never sees a half-written one.
     """
     if path is None:
         return
     from .formats.files import atomic_write
 
-    fmt = path.suffix.lower().lstrip(".")
-    meta = {"Software": "optdesign"} if fmt == "png" else None
-    # Atomically: a drawing that fails half-way leaves the old picture, not a torn one.
-    atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=110, bbox_inches="tight",
-                                               pad_inches=0.12, metadata=meta))
+    atomic_write(path, picture_writer(fig, path))
 
 
 def _plans(plans: Plan | NDArray[np.float64] | Sequence[Any]) -> list[Plan]:

@@ -63,20 +63,8 @@ def run(args: argparse.Namespace) -> int:
         if args.json:
             print_json(res.to_dict())
         raise InvalidInputError(f"no safe order: {res.message}")
-    written = {}
-    if args.out:
-        from ..io import save_plan as write_plan
-
-        out_plan = res.plan if res.plan.robot else res.plan.replace(robot=model.name)
-        written["out"] = {"path": args.out, "format": write_plan(out_plan, args.out, None, args.degrees)}
-    if args.route:
-        from ..ordering.route_file import write_route
-
-        written["route"] = {"path": str(write_route(res, args.route, args.degrees))}
-    if args.plot:
-        from ..ordering.plot import plot_route
-
-        written["plot"] = {"path": str(plot_route(res, args.plot).path)}
+    written = write_run_files(res, model, out=args.out, route=args.route, plot=args.plot,
+                              degrees=args.degrees)
     if args.json:
         print_json({**res.to_dict(), "robot": model.name, **written})
         return 0
@@ -85,3 +73,32 @@ def run(args: argparse.Namespace) -> int:
         label = {"out": "ordered plan", "route": "route (every stop, via poses included)", "plot": "route picture"}
         sys.stdout.write(f"{label[what]} written to {d['path']}\n")
     return 0
+
+
+def write_run_files(res, model, *, out=None, route=None, plot=None, degrees=False):  # noqa: ANN001, ANN201
+    """Write the ordered plan, the route and the route's picture that were asked for, all or
+    none (a failure of one leaves every file as it was); return what was written, by option."""
+    from ..formats.files import atomic_write_all
+
+    items, written = [], {}
+    if out:
+        from ..formats.plan_formats import check_plan_output, plan_text
+
+        fmt = check_plan_output(out, None, degrees)
+        out_plan = res.plan if res.plan.robot else res.plan.replace(robot=model.name)
+        items.append((out, plan_text(out_plan, fmt, degrees)))
+        written["out"] = {"path": out, "format": fmt}
+    if route:
+        from ..ordering.route_file import check_route_output, route_csv
+
+        items.append((check_route_output(route), route_csv(res, degrees)))
+        written["route"] = {"path": str(route)}
+    if plot:
+        from ..ordering.plot import plot_route
+        from ..plot import _check_out, picture_writer
+
+        path = _check_out(plot)
+        items.append((path, picture_writer(plot_route(res).figure, path)))
+        written["plot"] = {"path": str(plot)}
+    atomic_write_all(items)
+    return written

@@ -53,7 +53,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--time-budget", type=float, metavar="SECONDS",
                    help="stop searching after this many seconds and return the best plan so far "
-                   "(status user_limit; methods auto and nlp)")
+                   "(> 0; status user_limit; methods auto and nlp)")
     p.add_argument("--effort", type=_effort, metavar="LEVEL",
                    help="how much auto searches: 0-3 or fast, default, thorough, exhaustive "
                    "(default 1); with a seed it alone decides the plan, --time-budget only caps it")
@@ -174,6 +174,8 @@ def knob_options(args: argparse.Namespace) -> dict[str, object]:
         value = getattr(args, knob, None)
         if value is None:
             continue
+        if knob == "time_budget" and not value > 0:  # nan too; inf is refused by the methods
+            raise InvalidInputError(f"--time-budget must be a number of seconds > 0; got {value}.")
         names = KNOBS[knob].get(args.method)
         if names is None:
             have = ", ".join(KNOBS[knob])
@@ -204,12 +206,12 @@ def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa
         res, ordering = _ordered(res, model)
         if ordering is None:
             return EXIT_NO_PLAN
-    if args.out and res.plan is not None:
-        write_plan(res.plan, args.out, degrees=args.degrees)
-    if args.route and ordering is not None:
-        from ..ordering.route_file import write_route
+    if ordering is not None:
+        from .order import write_run_files
 
-        write_route(ordering, args.route, args.degrees)
+        write_run_files(ordering, model, out=args.out, route=args.route, degrees=args.degrees)
+    elif args.out and res.plan is not None:
+        write_plan(res.plan, args.out, degrees=args.degrees)
     if args.json:
         d = res.to_dict()
         if args.out and res.plan is not None:
@@ -273,19 +275,24 @@ def _run_sweep(args: argparse.Namespace, model, counts: list[int]) -> int:  # no
 
     from .._progress import Progress
     from ..evaluation import format_std
-    from ..io import save_plan as write_plan
+    from ..formats.files import atomic_write_all
+    from ..io import check_plan_output, plan_text
 
     rows, results = [], []
     with Progress(len(counts), "solve") as bar:
         for m in counts:
             rows.append((m, _solve(args, model, m)))
             bar.update()
-    # Written once every count is solved: Ctrl-C during the sweep leaves no file behind.
+    # Written once every count is solved, all or none: Ctrl-C during the sweep, or a file that
+    # cannot be written, leaves no file changed.
+    items = []
     for m, res in rows:
-        out = None
         if args.out and res.plan is not None:
-            out = sweep_path(args.out, m)
-            write_plan(res.plan, out, degrees=args.degrees)
+            fmt = check_plan_output(sweep_path(args.out, m), degrees=args.degrees)
+            items.append((sweep_path(args.out, m), plan_text(res.plan, fmt, args.degrees)))
+    atomic_write_all(items)
+    for m, res in rows:
+        out = sweep_path(args.out, m) if args.out and res.plan is not None else None
         d = res.to_dict()
         d["out"] = out
         results.append(d)

@@ -121,7 +121,7 @@ class AutoSettings(Settings):
         "n_variants": NoneOr(Int(0, None)),
         "effort": AnyOf(Int(0, len(STAGES) - 1), Options(*EFFORT_NAMES)),
         "max_time": NoneOr(Real(0, None, closed="neither")),
-        "time_budget": NoneOr(Real(0, None)),
+        "time_budget": NoneOr(Real(0, None, closed="neither")),
         "max_iter": Int(1, None),
         "tol": Real(0, None, closed="neither"),
         "cross_criterion": Bool(),

@@ -176,3 +176,33 @@ def test_solve_order_without_axis_speeds_fails_before_work(tmp_path: Path, capsy
     code, _, err = run(capsys, "solve", "--example", "paper-6dof", "--order", "--out", str(out))
     assert code == 2 and len(err.strip().splitlines()) == 1 and "axis speeds" in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("method", ["auto", "nlp"])
+@pytest.mark.parametrize("budget", ["0", "-1", "nan"])
+def test_a_time_budget_is_positive_for_every_method(tmp_path: Path, capsys, method: str, budget: str) -> None:  # noqa: ANN001
+    code, _, err = run(capsys, "solve", "--example", "paper-2dof", "--method", method, "--time-budget", budget)
+    assert code == 2 and err.count("\n") == 1 and "--time-budget must be" in err
+
+
+@pytest.mark.parametrize("method", ["auto", "nlp"])
+def test_the_api_refuses_a_zero_budget_for_every_method(method: str) -> None:
+    import optdesign
+
+    name = {"auto": "time_budget", "nlp": "max_time"}[method]
+    with pytest.raises(optdesign.InvalidInputError, match=name):
+        optdesign.design("paper-2dof", poses=4, method=method, **{name: 0})
+
+
+def test_a_tiny_budget_is_user_limit_never_a_complaint_about_starts(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    out = tmp_path / "p.csv"
+    out.write_text("old\n")
+    code, stdout, err = run(capsys, "solve", "--example", "ur5", "--poses", "12", "--method", "nlp",
+                            "--time-budget", "1e-9", "--out", str(out), "--json")
+    d = json.loads(stdout)
+    assert code == 1 and d["status"] == "user_limit" and "time limit" in d["message"]
+    assert "n_starts" not in err and out.read_text() == "old\n"
+    code, stdout, _ = run(capsys, "solve", "--example", "ur5", "--poses", "12", "--method", "auto",
+                          "--time-budget", "1e-9", "--json")
+    d = json.loads(stdout)
+    assert code == 0 and d["status"] == "user_limit" and d["n_poses"] == 12

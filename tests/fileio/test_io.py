@@ -332,3 +332,24 @@ def test_a_concurrent_reader_sees_only_whole_plans(tmp_path):
         stop.set()
         th.join()
     assert reads[0] >= 50 and seen <= whole, (reads[0], len(seen - whole))
+
+
+def test_atomic_write_all_puts_back_every_file_it_replaced_when_a_later_one_fails(tmp_path, monkeypatch):
+    from optdesign.formats.files import atomic_write_all
+
+    old, new, third = tmp_path / "old.csv", tmp_path / "new.csv", tmp_path / "third.csv"
+    old.write_text("old\n")
+    real = os.replace
+
+    def replace(src, dst):
+        if Path(dst) == third:
+            raise OSError(5, "Input/output error")
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    with pytest.raises(InvalidInputError, match="cannot write .*third.csv: Input/output error"):
+        atomic_write_all([(old, "1\n"), (new, "2\n"), (third, "3\n")])
+    assert old.read_text() == "old\n" and sorted(os.listdir(tmp_path)) == ["old.csv"]
+    monkeypatch.setattr(os, "replace", real)
+    atomic_write_all([(old, "1\n"), (new, "2\n"), (third, "3\n")])
+    assert [p.read_text() for p in (old, new, third)] == ["1\n", "2\n", "3\n"]

@@ -101,7 +101,7 @@ def test_options_rejected_by_a_method_are_reported_not_retried(tight: PlanarMode
 def test_time_budget_skips_further_methods(tight: PlanarModel, monkeypatch: pytest.MonkeyPatch) -> None:
     calls = Calls(bound_source="hadamard")
     monkeypatch.setattr(A, "call_method", calls)
-    res = optdesign.design(tight, poses=12, method="auto", seed=0, time_budget=0.0)
+    res = optdesign.design(tight, poses=12, method="auto", seed=0, time_budget=1e-9)
     assert [n for n, _, _ in calls.log] == ["exchange"]
     assert "time budget" in res.info["sub_methods"]["relax"]["skipped"]
 
@@ -203,7 +203,9 @@ def test_auto_settings_check_every_option() -> None:
         with pytest.raises(InvalidInputError, match=name) as e:
             A.AutoSettings.from_options(opts, "method 'auto'")
         assert "\n" not in str(e.value)
-    assert A.AutoSettings.from_options({"time_budget": 0}, "x").time_budget == 0
+    with pytest.raises(InvalidInputError, match="time_budget"):  # a budget is > 0, as nlp's max_time
+        A.AutoSettings.from_options({"time_budget": 0}, "x")
+    assert A.AutoSettings.from_options({"time_budget": 1e-9}, "x").time_budget == 1e-9
 
 
 def _arm3():  # noqa: ANN202

@@ -217,7 +217,7 @@ class NLPMethod(Method):
                                                 s.profile or "cold") for i in range(int(s.n_starts))],
                                   crit, bounds=bounds, **kw)
             runs += new
-        if not runs and not seeds:
+        if not runs and not seeds and not stopped:  # a spent time limit is a user_limit result
             raise InvalidInputError("The nlp method has no start: give n_starts >= 1 or an "
                                     "'initial' plan.")
         info["n_seeds"] = len(seeds)
