@@ -29,7 +29,7 @@ from .errors import InvalidInputError
 
 __all__ = ["MAX_ROBOT_FILE_BYTES", "MAX_JOINTS", "MAX_POSES", "MAX_SWEEP_COUNTS", "MAX_CANDIDATES",
            "MAX_IDENTIFIABLE_POSES", "MAX_PLOT_GRID", "MAX_PLOT_SAMPLES", "MAX_SIMULATE_RUNS",
-           "MAX_SIMULATE_WORKSPACE", "MAX_JOBS", "MAX_PLAN_ROWS", "MAX_PLAN_FILE_BYTES", "MAX_LENGTH_M", "MIN_NOISE_STD_M", "LIMITS", "check_limit",
+           "MAX_SIMULATE_WORKSPACE", "MAX_JOBS", "MAX_ORDER_POSES", "MAX_PLAN_ROWS", "MAX_PLAN_FILE_BYTES", "MAX_LENGTH_M", "MIN_NOISE_STD_M", "LIMITS", "check_limit",
            "read_text_capped"]
 
 MAX_ROBOT_FILE_BYTES: int = 16 * 2**20
@@ -123,6 +123,15 @@ take about 4 GB; workers beyond the cores only share them. ``--jobs 100000`` wit
 ``--runs 100000`` started one process per 50-run chunk (2,000) before the first result.
 """
 
+MAX_ORDER_POSES: int = 2000
+"""Most poses of a plan put in order (``optdesign order``, ``order_plan``): 2,000.
+
+The order works on the full matrix of move times between the poses (the moves a cell makes
+unsafe are found on it), which grows with the square of the count, and LKH's search faster
+still: a UR5 plan of 2,000 poses takes 12 s and 0.5 GB, 1,000 poses 2.7 s; 20,000 poses
+reached 23 GB before this limit. A measuring run has tens to a few hundred poses.
+"""
+
 MAX_PLAN_ROWS: int = 100_000
 """Most rows (poses) of a plan read from a file or given to ``evaluate``: 100,000.
 
@@ -166,6 +175,7 @@ LIMITS: dict[str, str] = {
     "MAX_SIMULATE_RUNS": "runs",
     "MAX_SIMULATE_WORKSPACE": "workspace poses",
     "MAX_JOBS": "worker processes",
+    "MAX_ORDER_POSES": "poses to order",
     "MAX_PLAN_ROWS": "rows",
     "MAX_PLAN_FILE_BYTES": "bytes",
 }

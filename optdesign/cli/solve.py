@@ -144,6 +144,10 @@ def run(args: argparse.Namespace) -> int:
         from ..motion import check_home, motion_of
         from ..ordering.safe import safety_of
 
+        from ..limits import check_limit
+
+        if counts[0] is not None:  # the plan must be orderable before it is designed
+            check_limit(counts[0], "MAX_ORDER_POSES", "the pose count of --order", "solve")
         mo = motion_of(model, where="solve --order")  # no axis speeds: one line before any work
         if mo.home is not None:  # ... nor a home pose in collision with the cell
             check_home(model, mo.home, "solve --order", safe=safety_of(model))

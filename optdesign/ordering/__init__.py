@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from .._validation import Bool, Int, Str, validate_params
 from .._validation import check_choice, check_int, readonly
 from ..errors import InvalidInputError, PlanError
+from ..limits import check_limit
 from ..motion import Motion, check_home, motion_of, move_time
 from ..plan import Plan
 from .safe import MoveChecker, safety_of
@@ -247,6 +248,7 @@ def order_plan(model: Any, plan: Any, *, home: Any = None, open_path: bool = Fal
     seed = check_int(seed, "seed", "order_plan", 0)
     runs = check_int(runs, "runs", "order_plan", 1)
     given, q = _poses_of(model, plan)
+    check_limit(q.shape[0], "MAX_ORDER_POSES", "the number of poses", "order_plan")
     mo = motion_of(model, motion)
     h = mo.home if home is None else np.asarray(home, dtype=float).reshape(-1)
     if h is not None:

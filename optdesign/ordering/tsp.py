@@ -16,6 +16,8 @@ starting and ending anywhere.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -32,6 +34,13 @@ _INT_MAX = 10_000_000
 #: LKH-3 parameters of a quick search (``lkh(quick=True)``): one run, a few trials, a short
 #: ascent for the candidate edges; about 5 times quicker than one default run on 60 poses.
 _QUICK = "RUNS = 1\nMAX_TRIALS = 5\nINITIAL_PERIOD = 10\n"
+#: Above this many nodes every LKH search is the quick one: LKH's default run grows like the
+#: cube of the node count (UR5, 10 runs: 0.8 s at 100 poses, 3.8 s at 200, 25 s at 400, 204 s
+#: at 1000), the quick one stays in seconds up to optdesign.limits.MAX_ORDER_POSES.
+QUICK_ABOVE = 200
+#: From this many nodes LKH runs in a child process that Ctrl-C can stop (the C call does
+#: not look at signals); below it a call takes well under a second, a fork is not worth it.
+CHILD_FROM = 80
 
 
 def route_cost(C: NDArray[np.float64], order: NDArray[np.int64], home: bool, closed: bool) -> float:
@@ -119,15 +128,76 @@ def lkh(C: NDArray[np.float64], home: bool, closed: bool, runs: int = 10,
     scale = min(_INT_SCALE / top, _INT_MAX / penalty)
     Mi = np.rint(np.where(np.isfinite(M), M, penalty) * scale).astype(np.int64)
     np.fill_diagonal(Mi, 0)
-    tour = _solve_quick(Mi) if quick else None
-    if tour is None:
-        tour = elkai.DistanceMatrix(Mi.tolist()).solve_tsp(runs=1 if quick else runs)[:-1]
+    quick = quick or Mi.shape[0] > QUICK_ABOVE
+    if Mi.shape[0] >= CHILD_FROM:
+        tour = _in_child(Mi, runs, quick)
+    else:
+        tour = _tour(Mi, runs, quick)
     k = tour.index(start)
     tour = tour[k + 1:] + tour[:k]  # the nodes after the start, in order
     order = np.array(tour, dtype=np.int64) - off
     if sorted(order.tolist()) != list(range(P)):
         raise SolverError("LKH returned a tour that does not visit every pose once.")
     return order, route_cost(C, order, home, closed)
+
+
+def _tour(Mi: NDArray[np.int64], runs: int, quick: bool) -> list[int]:
+    """LKH-3's tour of the integer matrix ``Mi`` (0-based, without the return)."""
+    import elkai
+
+    tour = _solve_quick(Mi) if quick else None
+    if tour is None:
+        tour = elkai.DistanceMatrix(Mi.tolist()).solve_tsp(runs=1 if quick else runs)[:-1]
+    return list(tour)
+
+
+def _child_main(conn: Any, Mi: NDArray[np.int64], runs: int, quick: bool) -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; no traceback from here
+    try:
+        conn.send(("ok", _tour(Mi, runs, quick)))
+    except BaseException as e:  # noqa: BLE001 - reported by the parent
+        conn.send(("error", f"{type(e).__name__}: {e}"))
+    finally:
+        conn.close()
+
+
+def _in_child(Mi: NDArray[np.int64], runs: int, quick: bool) -> list[int]:
+    """:func:`_tour` in a forked child: Ctrl-C in the parent ends it at once (the wait polls
+    every 0.1 s), where the C call itself runs to its end. Falls back to this process when no
+    child can be had."""
+    import multiprocessing as mp
+    import warnings
+
+    fork = mp.get_context("fork")
+    conn, child_conn = fork.Pipe(duplex=False)
+    proc = fork.Process(target=_child_main, args=(child_conn, Mi, runs, quick), daemon=True,
+                        name="optdesign-lkh")
+    try:
+        with warnings.catch_warnings():  # as for the relaxation beside the search: BLAS threads only
+            warnings.filterwarnings("ignore", r".*multi-threaded.*fork", DeprecationWarning)
+            proc.start()
+    except OSError:
+        return _tour(Mi, runs, quick)
+    finally:
+        child_conn.close()
+    try:
+        while not conn.poll(0.1):
+            if not proc.is_alive() and not conn.poll(0):
+                raise SolverError(f"LKH's process ended without a tour (exit code {proc.exitcode}).")
+        try:
+            kind, value = conn.recv()
+        except EOFError:
+            raise SolverError("LKH's process ended without a tour.") from None
+    finally:  # Ctrl-C included: the child never outlives the call
+        if proc.is_alive():
+            proc.kill()
+        proc.join()
+        conn.close()
+    if kind != "ok":
+        raise SolverError(f"LKH failed: {value}")
+    return [int(i) for i in value]
 
 
 def _solve_quick(Mi: NDArray[np.int64]) -> list[int] | None:
@@ -143,5 +213,5 @@ def _solve_quick(Mi: NDArray[np.int64]) -> list[int] | None:
     kind = "TSP" if np.array_equal(Mi, Mi.T) else "ATSP"
     text = (f"TYPE : {kind}\nDIMENSION : {Mi.shape[0]}\nEDGE_WEIGHT_TYPE : EXPLICIT\n"
             "EDGE_WEIGHT_FORMAT : FULL_MATRIX\nEDGE_WEIGHT_SECTION\n"
-            + "".join(" ".join(map(str, row)) + "\n" for row in Mi.tolist()))
+            + "".join(" ".join(map(str, row.tolist())) + "\n" for row in Mi))  # a row at a time
     return [int(i) - 1 for i in solve(_QUICK + "PROBLEM_FILE = :stdin:\n", text)]
