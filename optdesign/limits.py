@@ -29,7 +29,8 @@ from .errors import InvalidInputError
 
 __all__ = ["MAX_ROBOT_FILE_BYTES", "MAX_JOINTS", "MAX_POSES", "MAX_SWEEP_COUNTS", "MAX_CANDIDATES",
            "MAX_IDENTIFIABLE_POSES", "MAX_PLOT_GRID", "MAX_PLOT_SAMPLES", "MAX_SIMULATE_RUNS",
-           "MAX_SIMULATE_WORKSPACE", "MAX_JOBS", "MAX_ORDER_POSES", "MAX_PLAN_ROWS", "MAX_PLAN_FILE_BYTES", "MAX_LENGTH_M", "MIN_NOISE_STD_M", "LIMITS", "check_limit",
+           "MAX_SIMULATE_WORKSPACE", "MAX_JOBS", "MAX_ORDER_POSES", "MAX_PLAN_ROWS", "MAX_PLAN_FILE_BYTES", "MAX_LENGTH_M", "MIN_NOISE_STD_M", "MIN_PRIOR_STD", "MAX_PRIOR_STD",
+           "MIN_AXIS_SPEED", "LIMITS", "check_limit", "check_range",
            "read_text_capped"]
 
 MAX_ROBOT_FILE_BYTES: int = 16 * 2**20
@@ -162,6 +163,27 @@ Far below any instrument (laser trackers resolve micrometres); the weights
 are ``1/std``, so 1e-320 m overflowed them.
 """
 
+MIN_PRIOR_STD: float = 1e-15
+"""Smallest prior std of a parameter (m or rad): 1e-15, as :data:`MIN_NOISE_STD_M`.
+
+The prior's information is ``1/std^2``: a std of 1e-300 squared to zero and the
+covariance could not be inverted (a LinAlgError traceback). A parameter known to a
+femtometre is known; leave it out of the model instead.
+"""
+
+MAX_PRIOR_STD: float = 1e6
+"""Largest prior std of a parameter (m or rad): 1e6, as :data:`MAX_LENGTH_M`.
+
+An unknown parameter is one without a prior; 1e300 squared overflows the covariance.
+"""
+
+MIN_AXIS_SPEED: float = 1e-6
+"""Smallest axis speed (rad/s or m/s; and acceleration, per s^2) of a measuring run: 1e-6.
+
+A radian takes 12 days at this speed; 1e-308 deg/s overflowed every move time to inf,
+which the ordering then reported as a collision.
+"""
+
 #: Limit name -> a short phrase for the message (what the count measures).
 LIMITS: dict[str, str] = {
     "MAX_ROBOT_FILE_BYTES": "bytes",
@@ -225,6 +247,35 @@ def check_limit(value: Any, limit_name: str, what: str, where: str,
         raise error(f"{where}: {what} is {shown}, over the limit of {limit:,} "
                     f"{LIMITS[limit_name]} (optdesign.limits.{limit_name}).")
     return value
+
+
+def check_range(values: Any, what: str, where: str, *, low: str | None = None, high: str | None = None,
+                magnitude: bool = False, error: type[InvalidInputError] = InvalidInputError) -> Any:
+    """Return ``values``, or raise when one is below the limit named ``low`` or above ``high``.
+
+    For the scale limits (floats: :data:`MAX_LENGTH_M`, :data:`MIN_PRIOR_STD`, ...), which keep
+    the numbers of a problem inside what float64 can square and invert. ``magnitude``
+    compares absolute values (coordinates, offsets). The values must already be finite.
+
+    Raises
+    ------
+    InvalidInputError
+        In one line: where, what, the first value out of range, the limit and its name.
+    """
+    import numpy as np
+
+    arr = np.abs(np.asarray(values, dtype=float)) if magnitude else np.asarray(values, dtype=float)
+    mod = sys.modules[__name__]
+    for name, bad, side in ((low, lambda a, v: a < v, "below"), (high, lambda a, v: a > v, "above")):
+        if name is None:
+            continue
+        limit = float(getattr(mod, name))
+        out = bad(arr, limit)
+        if np.any(out):
+            v = float(np.asarray(values, dtype=float).reshape(-1)[np.flatnonzero(np.ravel(out))[0]])
+            raise error(f"{where}: {what} is {v:g}, {side} the limit of {limit:g} "
+                        f"(optdesign.limits.{name}).")
+    return values
 
 
 def read_text_capped(path: str | os.PathLike[str], limit_name: str, what: str, where: str,

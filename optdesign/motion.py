@@ -101,7 +101,9 @@ def _positive_vector(x: Any, name: str) -> NDArray[np.float64]:
         raise InvalidInputError(f"Motion: {name} must be numbers, one per joint; got {x!r}.") from None
     if v.size == 0 or not np.all(np.isfinite(v)) or np.any(v <= 0):
         raise InvalidInputError(f"Motion: {name} must be finite numbers > 0, one per joint; got {x!r}.")
-    return v
+    from .limits import check_range
+
+    return check_range(v, name, "Motion", low="MIN_AXIS_SPEED")  # 1/v must be a finite time
 
 
 # -- the robot-file table -------------------------------------------------------------------------
@@ -149,6 +151,15 @@ def parse_motion(table: dict[str, Any], model: Any, where: str) -> Motion:
     acc = None
     if "max_acceleration_deg_s2" in table:
         acc = _file_list(table["max_acceleration_deg_s2"], "max_acceleration_deg_s2", where, n, positive=True) * conv
+    from . import limits
+
+    for key, v in (("max_velocity_deg_s", vel), ("max_acceleration_deg_s2", acc)):
+        slow = np.flatnonzero(v < limits.MIN_AXIS_SPEED) if key in table else []
+        if len(slow):  # compared in SI, where the move times are computed: 1/v must be finite
+            j = int(slow[0])
+            raise RobotFileError(f"{where}: {key} of joint {j + 1} is {table[key][j]!r}, below the limit of "
+                                 f"{limits.MIN_AXIS_SPEED:g} rad/s or m/s (per s for accelerations; "
+                                 "optdesign.limits.MIN_AXIS_SPEED).")
     t = table.get("measure_time_s", 0.0)
     if isinstance(t, bool) or not isinstance(t, (int, float)) or not np.isfinite(t) or t < 0:
         raise RobotFileError(f"{where}: 'measure_time_s' must be a number >= 0; got {t!r}.")

@@ -44,6 +44,8 @@ class Plan:
     source: str = ""
 
     def __post_init__(self) -> None:
+        if np.iscomplexobj(self.q):  # a float cast would keep the real part with only a warning
+            raise PlanError("A plan must hold real numbers; got complex values.")
         try:
             q = np.array(self.q, dtype=float)
         except (TypeError, ValueError):

@@ -142,7 +142,10 @@ def _positive(v: Any, name: str, where: str) -> float:
     if isinstance(v, bool) or not np.isfinite(x) or x <= 0:
         raise InvalidInputError(f"The '{name}' parameter of {where} must be a finite number > 0. "
                                 f"Got {v!r} instead.")
-    return x
+    from .limits import check_range
+
+    # 1/std^2 must stay a float: 1e-300 squared to 0 and the covariance was singular
+    return float(check_range(x, f"the '{name}' parameter", where, low="MIN_PRIOR_STD", high="MAX_PRIOR_STD"))
 
 
 def prior_from_measured(model: KinematicModel, q: Any, where: str = "design") -> Prior:

@@ -64,7 +64,11 @@ class UrdfCollision:
                                      package_dirs=[str(self.urdf.parent)])
         geom.addAllCollisionPairs()
         if self.srdf is not None:
-            pin.removeCollisionPairs(model, geom, str(self.srdf))
+            try:
+                pin.removeCollisionPairs(model, geom, str(self.srdf))
+            except Exception as e:  # its parser's plain exception, under the SRDF's own name
+                msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+                raise InvalidInputError(f"pinocchio cannot read the SRDF {self.srdf.name}: {msg}") from None
         depth = _joint_depths(model)
         for cp in list(geom.collisionPairs):
             a = geom.geometryObjects[cp.first].parentJoint

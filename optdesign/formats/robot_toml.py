@@ -55,7 +55,20 @@ def number_list(val: Any, key: str, where: str, length: int | None = None,
     if length is not None and arr.size != length:
         raise RobotFileError(f"{where}: '{key}' must have {length} entries ({per}); "
                              f"got {arr.size}.")
-    return arr
+    return _length_scale(arr, key, where)
+
+
+def _length_scale(value: Any, key: str, where: str) -> Any:
+    """A length (a key in ``_m`` or ``_mm``) within optdesign.limits.MAX_LENGTH_M: a tracker at
+    1e300 m overflowed its squared distance (a numpy warning, then a misleading error)."""
+    from ..limits import check_range
+
+    if key.endswith("_m"):
+        check_range(value, f"'{key}'", where, high="MAX_LENGTH_M", magnitude=True, error=RobotFileError)
+    elif key.endswith("_mm"):
+        check_range(np.asarray(value, dtype=float) * 1e-3, f"'{key}' (in m)", where, high="MAX_LENGTH_M",
+                    magnitude=True, error=RobotFileError)
+    return value
 
 
 def number(val: Any, key: str, where: str, positive: bool = False) -> float:
@@ -64,7 +77,7 @@ def number(val: Any, key: str, where: str, positive: bool = False) -> float:
         raise RobotFileError(f"{where}: '{key}' must be a finite number; got {val!r}.")
     if positive and val <= 0:
         raise RobotFileError(f"{where}: '{key}' must be > 0; got {val!r}.")
-    return float(val)
+    return float(_length_scale(float(val), key, where))
 
 
 def flag(tab: dict[str, Any], key: str, default: bool, where: str, name: str) -> bool:

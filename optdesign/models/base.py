@@ -218,8 +218,13 @@ class KinematicModel(ABC):
     def check_plan(self, q: Any, where: str = "evaluate", tol: float = LIMIT_TOL) -> NDArray[np.float64]:
         """Return ``q`` as a finite (m, n) float array inside the joint limits, or raise PlanError."""
         try:
-            arr = np.array(q, dtype=float)
-        except (TypeError, ValueError):
+            raw = np.asarray(q)
+            if np.iscomplexobj(raw):  # a float cast would keep the real part with only a warning
+                raise PlanError(f"The plan given to {where} must hold real numbers; got complex values.")
+            arr = np.array(raw, dtype=float)
+        except (TypeError, ValueError) as e:
+            if isinstance(e, PlanError):
+                raise
             raise PlanError(f"The plan given to {where} must be an array of numbers.") from None
         if arr.ndim == 1 and self.n_joints == 1:
             arr = arr[:, None]

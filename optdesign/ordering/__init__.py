@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._validation import Bool, Int, Str, validate_params
-from .._validation import check_choice, check_int, readonly
+from .._validation import check_array, check_choice, check_int, readonly
 from ..errors import InvalidInputError, PlanError
 from ..limits import check_limit
 from ..motion import Motion, check_home, motion_of, move_time
@@ -250,7 +250,7 @@ def order_plan(model: Any, plan: Any, *, home: Any = None, open_path: bool = Fal
     given, q = _poses_of(model, plan)
     check_limit(q.shape[0], "MAX_ORDER_POSES", "the number of poses", "order_plan")
     mo = motion_of(model, motion)
-    h = mo.home if home is None else np.asarray(home, dtype=float).reshape(-1)
+    h = mo.home if home is None else check_array(home, "home", "order_plan").reshape(-1)
     if h is not None:
         if h.size != model.n_joints or not np.all(np.isfinite(h)):
             raise InvalidInputError(f"order_plan: the home pose must be {model.n_joints} finite numbers (rad).")

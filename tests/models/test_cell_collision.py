@@ -117,3 +117,13 @@ def test_staged_feasibility_is_the_full_check() -> None:
     ok = model.cell.feasible(model, q)
     np.testing.assert_array_equal(ok, model.cell.violations(model, q).feasible)
     assert ok.any() and not ok.all()
+
+
+def test_a_malformed_srdf_is_reported_under_its_own_name(tmp_path):
+    urdf = _sphere_urdf(tmp_path)
+    model = urdf_model(urdf, "base_link", "tool0")
+    (tmp_path / "broken.srdf").write_text('<robot name="ur5"><disable_collisions link1="shoulder_link"')
+    tab = {"use_collision_geometry": True, "urdf": urdf.name, "srdf": "broken.srdf"}
+    with pytest.raises(RobotFileError, match="broken.srdf") as e:
+        parse_constraints({"self_collision": tab}, model, "t", robot_file=tmp_path / "r.toml")
+    assert "balls.urdf" not in str(e.value) and "\n" not in str(e.value)
