@@ -7,7 +7,7 @@ import argparse
 from ..errors import RobotFileError
 from ._common import add_json_argument, print_json
 
-HELP = "list the shipped example robots and plans"
+HELP = "list the shipped example robots and plans, and where their files are"
 EXAMPLE = "optdesign examples --json"
 
 
@@ -30,10 +30,17 @@ def describe(model) -> str:  # noqa: ANN001
 def run(args: argparse.Namespace) -> int:
     from ..io import list_examples, load_example
 
+    from ..io import example_path, example_plan_path
+
     ex = list_examples()
+    files = {name: str(example_path(name)) for name in ex["robots"]}
+    plans = {name: str(example_plan_path(name)) for name in ex["plans"]}
     if args.json:
-        print_json(ex)
+        print_json({**ex, "robot_files": files, "plan_files": plans})
         return 0
+    folder = str(example_path(ex["robots"][0]).parent) if ex["robots"] else "-"
+    print(f"robot files: {folder}/NAME.toml (copy one to start your own robot file; its keys: "
+          "docs/robot-files.md)")
     print("robots (use with --example NAME):")
     for name in ex["robots"]:
         try:
@@ -41,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
         except RobotFileError as e:  # an example needing an optional extra (the collision shapes)
             text = f"(cannot load here: {str(e).rsplit(': ', 1)[-1]})"
         print(f"  {name:<16} {text}")
-    print("plans (use with --plan NAME):")
+    folder = str(example_plan_path(ex["plans"][0]).parent) if ex["plans"] else "-"
+    print(f"plans (use with --plan NAME; files: {folder}/NAME.csv):")
     for name in ex["plans"]:
         print(f"  {name}")
     return 0

@@ -90,13 +90,18 @@ KIND_TABLES: dict[str, tuple[str, ...]] = {
 
 
 # -- planar ---------------------------------------------------------------------------------------------
+#: Keys of a planar robot file's [robot] and [measurement] (docs/robot-files.md lists them).
+PLANAR_ROBOT_KEYS = {"name", "kind", "link_lengths_m", "joint_limits_deg", "joint_limits_rad", "joint_names",
+                     "description"}
+PLANAR_MEAS_KEYS = {"noise_std_m", "kind"}
+
+
 def build_planar(cfg: dict[str, Any], base_dir: Path, where: str) -> KinematicModel:
     """Builder of ``kind = "planar"`` robot files (the seed paper's chain)."""
     robot = table(cfg, "robot", where)
     meas = table(cfg, "measurement", where, required=False)
-    check_keys(robot, {"name", "kind", "link_lengths_m", "joint_limits_deg", "joint_limits_rad",
-                       "joint_names", "description"}, where, "robot")
-    check_keys(meas, {"noise_std_m", "kind"}, where, "measurement")
+    check_keys(robot, PLANAR_ROBOT_KEYS, where, "robot")
+    check_keys(meas, PLANAR_MEAS_KEYS, where, "measurement")
     if "link_lengths_m" not in robot:
         raise RobotFileError(f"{where}: missing link_lengths_m in [robot].")
     lengths = number_list(robot["link_lengths_m"], "link_lengths_m", where)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import optdesign
 from optdesign import list_examples, load_example, load_plan
 from optdesign.cli import COMMANDS, main
 
@@ -53,8 +54,17 @@ def test_examples_json(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err = run(["examples", "--json"], capsys)
     assert code == 0 and err == ""
     d = json.loads(out)
-    assert d == list_examples()
+    assert {k: d[k] for k in ("robots", "plans")} == list_examples()
     assert {"paper-2dof", "paper-6dof"} <= set(d["robots"]) and "paper-6dof-eq10" in d["plans"]
+    for name in d["robots"]:  # where the files are, for a user who starts from one
+        assert optdesign.load_robot(d["robot_files"][name]).name == optdesign.load_example(name).name
+    assert optdesign.load_plan(d["plan_files"]["paper-6dof-eq10"]).n_poses == 12
+
+
+def test_examples_text_says_where_the_robot_files_are(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(["examples"], capsys)
+    folder = out.splitlines()[0].split(": ", 1)[1].split("/NAME.toml")[0]
+    assert code == 0 and (Path(folder) / "ur5.toml").is_file()
 
 
 def test_examples_bad_input(capsys: pytest.CaptureFixture[str]) -> None:

@@ -120,3 +120,35 @@ def test_readme_commands_and_api_run(tutorial_dir: Path, capsys: pytest.CaptureF
     replay(cmds, capsys)
     for code in blocks(README, "python"):
         exec(compile(code, "README.md", "exec"), {})
+
+
+def test_robot_files_page_lists_every_key_and_its_examples_load(tmp_path: Path) -> None:
+    """docs/robot-files.md: each table names exactly the keys its parser accepts; every example loads."""
+    import re
+    import shutil
+
+    import optdesign
+    from optdesign import motion, prior
+    from optdesign.cell import CONSTRAINT_KEYS
+    from optdesign.io import robot_kinds as rk
+
+    page = (ROOT / "docs" / "robot-files.md").read_text()
+    parsers = {"robot.planar": rk.PLANAR_ROBOT_KEYS, "measurement.planar": rk.PLANAR_MEAS_KEYS,
+               "robot.dh": rk._DH_KEYS | {"dbeta_joints"}, "robot.urdf": rk._URDF_KEYS,
+               "measurement": rk._MEAS_KEYS, "parameters": rk._PARAM_KEYS, "prior": set(prior._PRIOR_KEYS),
+               "motion": motion._KEYS, **{("constraints" if k == "constraints" else f"constraints.{k}"): v
+                                          for k, v in CONSTRAINT_KEYS.items()}}
+    sections = re.split(r"<!-- keys: ([\w.]+) -->", page)  # name, the text up to the next marker, ...
+    assert sorted(sections[1::2]) == sorted(parsers)
+    for name, body in zip(sections[1::2], sections[2::2]):
+        rows = re.findall(r"^\| ((?:`\w+`(?:, )?)+) \|", body.split("\n## ")[0], re.M)  # first cells: keys
+        documented = {k for row in rows for k in re.findall(r"`(\w+)`", row)}
+        want = set(parsers[name])
+        assert documented == want, f"{name}: missing {want - documented}, extra {documented - want}"
+    shutil.copy(Path(optdesign.__file__).parent / "data" / "robots" / "ur5.urdf", tmp_path / "ur5.urdf")
+    examples = blocks(page, "toml")
+    assert len(examples) == 6
+    for i, text in enumerate(examples):
+        (tmp_path / f"r{i}.toml").write_text(text)
+        model = optdesign.load_robot(tmp_path / f"r{i}.toml")
+        assert model.name == re.search(r'name = "(.+?)"', text).group(1)
