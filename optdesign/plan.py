@@ -19,6 +19,11 @@ from ._validation import readonly
 from .errors import PlanError
 from .models.base import LIMIT_TOL
 
+#: The precision of plan files written by the command line (:meth:`Plan.rounded`): radians
+#: (and metres) to 1e-6, degrees to 0.001.
+FILE_PRECISION_RAD = 1e-6
+FILE_PRECISION_DEG = 1e-3
+
 __all__ = ["Plan"]
 
 
@@ -87,6 +92,31 @@ class Plan:
         kw = dict(q=self.q, joint_names=self.joint_names, robot=self.robot, source=self.source)
         kw.update(changes)
         return Plan(**kw)
+
+    def rounded(self, model: Any, degrees: bool = False) -> "Plan":
+        """The plan at the precision plan files are written with: 1e-6 rad, or 0.001 deg when
+        ``degrees`` (metres stay at 1e-6 m), so that a file reads as numbers, not as 17 digits.
+
+        The rounding never changes a verdict: a value rounded across a joint limit is rounded
+        towards the inside instead, and a pose that the model's cell accepts exactly but not
+        rounded is kept at full precision. The figures of the plan move by far less than
+        what a report prints (the information matrix changes by about the rounding step).
+        """
+        q = np.asarray(self.q, dtype=float)
+        rev = np.array([t == "revolute" for t in getattr(model, "joint_types", ("revolute",) * q.shape[1])])
+        step = np.where(rev & degrees, np.radians(FILE_PRECISION_DEG), FILE_PRECISION_RAD)
+        r = np.round(q / step) * step
+        lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
+        r = np.where((r < lo) & (q >= lo), np.ceil(q / step) * step, r)   # inward, never across
+        r = np.where((r > hi) & (q <= hi), np.floor(q / step) * step, r)
+        cell = getattr(model, "cell", None)
+        if cell is not None and hasattr(cell, "feasible"):
+            lost = np.asarray(cell.feasible(model, q), bool) & ~np.asarray(cell.feasible(model, r), bool)
+            r[lost] = q[lost]
+        if degrees:  # the degree writer rounds to DEGREE_DECIMALS: give it the exact decimals
+            r = np.where(rev, np.radians(np.round(np.degrees(r), 3)), r)
+            r = np.where(rev & ((r < lo - LIMIT_TOL) | (r > hi + LIMIT_TOL)), q, r)
+        return self.replace(q=r)
 
     def check_for(self, model: Any, where: str = "evaluate", tol: float = LIMIT_TOL) -> NDArray[np.float64]:
         """The poses, checked against ``model``: columns, finite values, joint limits, joint names.

@@ -59,3 +59,44 @@ def _clean(x: Any) -> Any:
 
 def print_json(obj: dict[str, Any]) -> None:
     sys.stdout.write(json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
+
+
+def add_plan_file_arguments(p: argparse.ArgumentParser) -> None:
+    """``--plain`` and ``--rounded``: how a written plan file looks (see :func:`plan_file_items`)."""
+    p.add_argument("--plain", action="store_true",
+                   help="CSV: the header and rows only (no '#' lines); the robot and source go to "
+                        "PLAN.meta.json beside it, which load_plan reads")
+    p.add_argument("--rounded", action="store_true",
+                   help="round the poses to 1e-6 rad (0.001 deg with --degrees), never across a joint "
+                        "limit or out of the cell (default: the exact values, which reproduce every figure)")
+
+
+def check_plan_file(out: str, args: argparse.Namespace) -> str:
+    """Check, before any work, that the plan file ``out`` (and its sidecar) can be written; the format."""
+    from ..io import check_plan_output
+
+    fmt = check_plan_output(out, None, getattr(args, "degrees", False))
+    if getattr(args, "plain", False):
+        from ..formats.files import check_output_path
+        from ..formats.plan_formats import sidecar_path
+
+        if fmt != "csv":
+            raise InvalidInputError(f"--plain is for CSV plans; {out} is {fmt.upper()}.")
+        check_output_path(sidecar_path(out))
+    return fmt
+
+
+def plan_file_items(plan: Any, out: str, model: Any, args: argparse.Namespace) -> list[tuple[str, str]]:
+    """The files of one written plan, for ``atomic_write_all``: the plan and, with ``--plain``,
+    its sidecar JSON."""
+    from ..formats.plan_formats import plan_text, sidecar_path, sidecar_text, write_csv
+
+    degrees = bool(getattr(args, "degrees", False))
+    fmt = check_plan_file(out, args)
+    if not plan.robot and model is not None:
+        plan = plan.replace(robot=model.name)
+    if getattr(args, "rounded", False) and model is not None:
+        plan = plan.rounded(model, degrees)
+    if getattr(args, "plain", False):
+        return [(out, write_csv(plan, degrees, plain=True)), (str(sidecar_path(out)), sidecar_text(plan, degrees))]
+    return [(out, plan_text(plan, fmt, degrees))]

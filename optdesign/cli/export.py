@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ._common import add_json_argument, print_json
+from ._common import add_json_argument, add_plan_file_arguments, print_json
 
 HELP = "write a plan as CSV, JSON or FIGAROH YAML (calibration_joint_configurations)"
 EXAMPLE = """optdesign export paper-6dof-eq10 --to plan.yaml
@@ -24,6 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", metavar="ROBOT.toml", dest="robot",
                    help="check the plan against this robot (joint count, names, limits) first")
     p.add_argument("--example", metavar="NAME", help="check against a shipped example robot instead")
+    add_plan_file_arguments(p)
     add_json_argument(p)
 
 
@@ -41,6 +42,17 @@ def run(args: argparse.Namespace) -> int:
             raise InvalidInputError("--to - writes the plan on stdout; it cannot be combined with --json.")
     else:
         check_plan_output(args.to, args.format, args.degrees)
+        if args.format is None:
+            from ._common import check_plan_file
+
+            check_plan_file(args.to, args)
+    if args.rounded and not (args.robot or args.example):
+        raise InvalidInputError("--rounded needs the robot (--robot or --example): it never rounds across "
+                                "a joint limit or out of the cell.")
+    if (args.plain or args.rounded) and (to_stdout or args.format is not None):
+        raise InvalidInputError("--plain and --rounded take the format from the --to file's suffix; "
+                                "drop --format.")
+    model = None
     plan = load_plan(args.plan)
     if args.robot or args.example:
         from ._common import robot_from_args
@@ -52,7 +64,14 @@ def run(args: argparse.Namespace) -> int:
     if to_stdout:
         sys.stdout.write(plan_text(plan, args.format, args.degrees))
         return 0
-    fmt = write_plan(plan, args.to, args.format, args.degrees)
+    if args.plain or args.rounded:
+        from ..formats.files import atomic_write_all
+        from ._common import check_plan_file, plan_file_items
+
+        fmt = check_plan_file(args.to, args)
+        atomic_write_all(plan_file_items(plan, args.to, model, args))
+    else:
+        fmt = write_plan(plan, args.to, args.format, args.degrees)
     if args.json:
         print_json({"out": args.to, "format": fmt, "degrees": bool(args.degrees),
                     "n_poses": plan.n_poses, "joint_names": list(plan.joint_names),

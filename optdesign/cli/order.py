@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ._common import PLAN_HELP, add_json_argument, print_json
+from ._common import PLAN_HELP, add_json_argument, add_plan_file_arguments, print_json
 
 HELP = "order a plan's poses for the shortest measuring run (axis speeds, home, safe moves)"
 EXAMPLE = """optdesign order plan.csv --example ur5 --out ordered.csv
@@ -25,6 +25,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "its arrival time and joint values")
     p.add_argument("--degrees", action="store_true",
                    help="--out CSV/JSON and --route in degrees (_deg columns, q_deg)")
+    add_plan_file_arguments(p)
     p.add_argument("--open", action="store_true", help="end at the last pose instead of returning home")
     p.add_argument("--solver", choices=["auto", "exact", "lkh"], default="auto",
                    help="exact dynamic programme, LKH-3, or exact up to 12 poses then LKH-3 (default)")
@@ -41,9 +42,9 @@ def run(args: argparse.Namespace) -> int:
     from ..io import load_example, load_robot
 
     if args.out:
-        from ..io import check_plan_output
+        from ._common import check_plan_file
 
-        check_plan_output(args.out, None, args.degrees)  # a bad output path fails before any work
+        check_plan_file(args.out, args)  # a bad output path fails before any work
     if args.route:
         from ..ordering.route_file import check_route_output
 
@@ -63,8 +64,7 @@ def run(args: argparse.Namespace) -> int:
         if args.json:
             print_json(res.to_dict())
         raise InvalidInputError(f"no safe order: {res.message}")
-    written = write_run_files(res, model, out=args.out, route=args.route, plot=args.plot,
-                              degrees=args.degrees)
+    written = write_run_files(res, model, args, out=args.out, route=args.route, plot=args.plot)
     if args.json:
         print_json({**res.to_dict(), "robot": model.name, **written})
         return 0
@@ -75,19 +75,17 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def write_run_files(res, model, *, out=None, route=None, plot=None, degrees=False):  # noqa: ANN001, ANN201
+def write_run_files(res, model, args, *, out=None, route=None, plot=None):  # noqa: ANN001, ANN201
     """Write the ordered plan, the route and the route's picture that were asked for, all or
     none (a failure of one leaves every file as it was); return what was written, by option."""
     from ..formats.files import atomic_write_all
+    from ._common import check_plan_file, plan_file_items
 
     items, written = [], {}
+    degrees = bool(args.degrees)
     if out:
-        from ..formats.plan_formats import check_plan_output, plan_text
-
-        fmt = check_plan_output(out, None, degrees)
-        out_plan = res.plan if res.plan.robot else res.plan.replace(robot=model.name)
-        items.append((out, plan_text(out_plan, fmt, degrees)))
-        written["out"] = {"path": out, "format": fmt}
+        items += plan_file_items(res.plan, out, model, args)
+        written["out"] = {"path": out, "format": check_plan_file(out, args)}
     if route:
         from ..ordering.route_file import check_route_output, route_csv
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from ._common import add_json_argument, add_robot_arguments, print_json, robot_from_args
+from ._common import add_json_argument, add_plan_file_arguments, add_robot_arguments, print_json, robot_from_args
 from ._sequential import add_sequential_arguments, design_kwargs, run_target, wants_target
 
 HELP = "design the measurement poses for a robot"
@@ -64,6 +64,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="choose the plan among these poses only (a plan file: same columns as a plan)")
     p.add_argument("--out", metavar="PLAN", help="write the plan to this file (.csv, .json, or .yaml for FIGAROH)")
     p.add_argument("--degrees", action="store_true", help="write CSV in degrees (_deg columns), JSON as q_deg")
+    add_plan_file_arguments(p)
     p.add_argument("--order", action="store_true",
                    help="put the poses in the order of the shortest safe measuring run (needs axis "
                         "speeds: a [motion] table, or a URDF's <limit velocity>; see optdesign order)")
@@ -129,9 +130,9 @@ def sweep_path(path: str, m: int) -> str:
 def run(args: argparse.Namespace) -> int:
     counts = parse_poses(args.poses)
     if args.out is not None:  # '' too: an empty name is refused, not silently ignored
-        from ..io import check_plan_output
+        from ._common import check_plan_file
 
-        check_plan_output(args.out, degrees=args.degrees)  # fail before solving, not after
+        check_plan_file(args.out, args)  # fail before solving, not after
     if args.route is not None:
         from ..errors import InvalidInputError
         from ..ordering.route_file import check_route_output
@@ -201,8 +202,9 @@ def _solve(args: argparse.Namespace, model, poses: int | None):  # noqa: ANN001,
 
 def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa: ANN001
     from ..evaluation import format_evaluation
-    from ..io import save_plan as write_plan
+    from ..formats.files import atomic_write_all
     from ..result import STATUSES
+    from ._common import plan_file_items
 
     res = _solve(args, model, poses)   # Ctrl-C raises KeyboardInterrupt: nothing is written
     ordering = None
@@ -213,9 +215,9 @@ def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa
     if ordering is not None:
         from .order import write_run_files
 
-        write_run_files(ordering, model, out=args.out, route=args.route, degrees=args.degrees)
+        write_run_files(ordering, model, args, out=args.out, route=args.route)
     elif args.out and res.plan is not None:
-        write_plan(res.plan, args.out, degrees=args.degrees)
+        atomic_write_all(plan_file_items(res.plan, args.out, model, args))
     if args.json:
         d = res.to_dict()
         if args.out and res.plan is not None:
@@ -280,7 +282,7 @@ def _run_sweep(args: argparse.Namespace, model, counts: list[int]) -> int:  # no
     from .._progress import Progress
     from ..evaluation import format_std
     from ..formats.files import atomic_write_all
-    from ..io import check_plan_output, plan_text
+    from ._common import plan_file_items
 
     rows, results = [], []
     with Progress(len(counts), "solve") as bar:
@@ -292,8 +294,7 @@ def _run_sweep(args: argparse.Namespace, model, counts: list[int]) -> int:  # no
     items = []
     for m, res in rows:
         if args.out and res.plan is not None:
-            fmt = check_plan_output(sweep_path(args.out, m), degrees=args.degrees)
-            items.append((sweep_path(args.out, m), plan_text(res.plan, fmt, args.degrees)))
+            items += plan_file_items(res.plan, sweep_path(args.out, m), model, args)
     atomic_write_all(items)
     for m, res in rows:
         out = sweep_path(args.out, m) if args.out and res.plan is not None else None

@@ -37,7 +37,7 @@ from .plan_yaml import NO_YAML_DEGREES, YAML_CONFIGS_KEY, YAML_NAMES_KEY, read_y
 
 __all__ = ["FORMATS", "Format", "format_for", "check_plan_output", "plan_text", "write_plan", "read_plan",
            "read_plan_text", "plan_to_dict", "plan_from_dict", "write_csv", "read_csv", "write_json",
-           "read_json", "write_yaml", "read_yaml", "build", "YAML_NAMES_KEY", "YAML_CONFIGS_KEY", "DEGREE_DECIMALS"]
+           "read_json", "write_yaml", "read_yaml", "build", "sidecar_path", "sidecar_text", "YAML_NAMES_KEY", "YAML_CONFIGS_KEY", "DEGREE_DECIMALS"]
 
 
 class PlanLike(Protocol):
@@ -80,12 +80,17 @@ def build(make: Make[P], q: Any, names: Any, where: str, meta: dict[str, str]) -
 
 
 # -- CSV ---------------------------------------------------------------------------------------------
-def write_csv(plan: PlanLike, degrees: bool = False) -> str:
-    """The plan as CSV text (radians, or degrees with ``_deg`` column names)."""
+def write_csv(plan: PlanLike, degrees: bool = False, plain: bool = False) -> str:
+    """The plan as CSV text (radians, or degrees with ``_deg`` column names).
+
+    ``plain``: the header and the rows only, without the ``# robot:`` / ``# source:`` lines
+    (which Python's csv module and some spreadsheets read as data); :func:`sidecar_text`
+    holds them instead.
+    """
     buf = io.StringIO()
-    if plan.robot:
+    if plan.robot and not plain:
         buf.write(f"# robot: {plan.robot}\n")
-    if plan.source:
+    if plan.source and not plain:
         buf.write(f"# source: {plan.source}\n")
     w = csv.writer(buf, lineterminator="\n")
     w.writerow([f"{n}_deg" for n in plan.joint_names] if degrees else plan.joint_names)
@@ -283,9 +288,41 @@ def write_plan(plan: PlanLike, path: str | Path, fmt: str | None = None, degrees
     return f
 
 
+def sidecar_path(path: str | Path) -> Path:
+    """Where the metadata of a plain CSV plan go: ``plan.csv`` -> ``plan.meta.json``."""
+    return Path(path).with_suffix(".meta.json")
+
+
+def sidecar_text(plan: PlanLike, degrees: bool = False) -> str:
+    """The JSON beside a plain CSV plan: what its ``#`` lines would have said, and its units."""
+    return json.dumps({"robot": plan.robot, "source": plan.source, "joint_names": list(plan.joint_names),
+                       "units": "deg" if degrees else "rad"}, indent=2) + "\n"
+
+
+def _with_sidecar(path: str | Path, text: str) -> str:
+    """A plain CSV's text with the ``#`` lines of its sidecar JSON, if it has one and no own."""
+    side = sidecar_path(path)
+    if re.search(r"^\s*#", text, re.M) or not side.is_file():
+        return text
+    try:
+        meta = json.loads(read_plan_text(side))
+    except (PlanError, json.JSONDecodeError):
+        raise PlanError(f"Plan file {path}: its metadata file {side.name} is not valid JSON.") from None
+    if not isinstance(meta, dict):
+        raise PlanError(f"Plan file {path}: its metadata file {side.name} must hold a JSON object.")
+    lines = "".join(f"# {k}: {' '.join(str(meta[k]).split())}\n" for k in ("robot", "source") if meta.get(k))
+    return lines + text
+
+
 def read_plan(path: str | Path, make: Make[P], fmt: str | None = None, text: str | None = None) -> P:
-    """Read the plan file ``path`` (format by ``fmt``, else by suffix; other suffixes are CSV)."""
+    """Read the plan file ``path`` (format by ``fmt``, else by suffix; other suffixes are CSV).
+
+    A CSV without ``#`` lines takes its robot and source from the sidecar JSON
+    (:func:`sidecar_path`) when there is one.
+    """
     f = format_for(path, fmt, default="csv")
     if text is None:
         text = read_plan_text(path)
+        if f == "csv":
+            text = _with_sidecar(path, text)
     return FORMATS[f].read(text, str(path), make)  # type: ignore[no-any-return]
