@@ -95,11 +95,17 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_USAGE
     import warnings
 
+    from ._common import WARNINGS
+
     def one_line_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001, ANN202
-        # A warning for the user (a lost parameter, ...) is one line like an error, without a source line.
-        sys.stderr.write(f"optdesign {args.command}: warning: {' '.join(str(message).split())}\n")
+        # A warning for the user (a lost parameter, ...) is one line like an error, without a source
+        # line; --json output lists it too (print_json), for a program that reads stdout only.
+        text = " ".join(str(message).split())
+        WARNINGS.append(text)
+        sys.stderr.write(f"optdesign {args.command}: warning: {text}\n")
 
     shown, warnings.showwarning = warnings.showwarning, one_line_warning
+    WARNINGS.clear()
     try:
         return int(args._run(args) or 0)
     except OptdesignError as e:

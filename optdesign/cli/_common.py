@@ -57,8 +57,14 @@ def _clean(x: Any) -> Any:
     return x
 
 
+#: The warnings shown during the command (one line each), listed under ``"warnings"`` by print_json.
+WARNINGS: list[str] = []
+
+
 def print_json(obj: dict[str, Any]) -> None:
-    sys.stdout.write(json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
+    """``obj`` as one JSON object on stdout, with the command's ``warnings`` (a list, maybe empty)."""
+    out = {**obj, "warnings": list(obj.get("warnings", [])) + [w for w in WARNINGS if w not in obj.get("warnings", [])]}
+    sys.stdout.write(json.dumps(_clean(out), indent=2, allow_nan=False) + "\n")
 
 
 def add_plan_file_arguments(p: argparse.ArgumentParser) -> None:

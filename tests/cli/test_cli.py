@@ -217,7 +217,8 @@ def test_export_json_and_round_trip(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert code == 0 and err == ""
     d = json.loads(out)
     assert d == {"out": str(y), "format": "yaml", "degrees": False, "n_poses": 12,
-                 "joint_names": list(plan.joint_names), "robot": "paper-6dof", "source": plan.source}
+                 "joint_names": list(plan.joint_names), "robot": "paper-6dof", "source": plan.source,
+                 "warnings": []}
     c = tmp_path / "p.csv"
     code, out, _ = run(["export", str(y), "--to", str(c), "--degrees", "--json"], capsys)
     assert code == 0 and json.loads(out)["format"] == "csv"

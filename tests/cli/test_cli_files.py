@@ -123,3 +123,19 @@ def test_all_outputs_are_written_when_nothing_fails(tmp_path: Path, plan12: Path
     ordered = optdesign.load_plan(o).q
     assert sorted(map(tuple, np.round(ordered, 9))) == sorted(map(tuple, np.round(given, 9)))
     assert r.read_text().startswith("step,kind,pose,arrival_s")
+
+
+def test_warnings_are_in_the_json_as_well_as_on_stderr(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    text = (Path(optdesign.__file__).parent / "data" / "robots" / "ur5.toml").read_text()
+    lines = [ln for ln in text.splitlines() if not ln.startswith("markers_m")]  # the marker at the flange:
+    (tmp_path / "r.toml").write_text("\n".join(lines) + "\n")                  # on the last joint's axis
+    assert main(["solve", str(tmp_path / "r.toml"), "--poses", "12", "--method", "exchange", "--json"]) == 0
+    out, err = capsys.readouterr()
+    d = json.loads(out)
+    shown = [ln for ln in err.splitlines() if ": warning: " in ln]
+    assert len(shown) == 1 and "on the axis of the last joint" in shown[0]
+    assert d["warnings"] == [shown[0].split(": warning: ", 1)[1]]
+    assert main(["solve", "--example", "ur5", "--poses", "12", "--method", "exchange", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["warnings"] == []  # none left from the run before
