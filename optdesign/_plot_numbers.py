@@ -58,6 +58,10 @@ class AccuracyMap:
         Number of sampled poses.
     axis_names : tuple of str
         Names of the two measured coordinates mapped.
+    feasible_fraction : float
+        The share of the sampled poses the model's measuring cell accepts (1 without a cell);
+        only those are mapped: a point behind a wall or out of the tracker's sight is no part
+        of the workspace a calibration can measure.
     """
 
     x_edges: NDArray[np.float64]
@@ -67,6 +71,7 @@ class AccuracyMap:
     rho_min: float
     n_samples: int
     axis_names: tuple[str, str]
+    feasible_fraction: float = 1.0
 
 
 def _bin_max(x: NDArray[np.float64], y: NDArray[np.float64], v: NDArray[np.float64],
@@ -136,7 +141,9 @@ def accuracy_map(model: KinematicModel, plan: Plan | NDArray[np.float64], grid: 
     lo, hi = np.asarray(model.lower, float), np.asarray(model.upper, float)
     n = model.n_joints
     xs, ys, vs = [], [], []
-    if isinstance(model, PlanarModel):
+    cell = getattr(model, "cell", None)
+    kept = 0
+    if isinstance(model, PlanarModel) and cell is None:  # in a cell, q1 matters: sampled below
         # q1 only rotates the arm: rho of (0, q2..qn), points rotated by many q1.
         n_q1 = max(8, int(math.ceil(4 * grid * max(hi[0] - lo[0], 1e-9) / (2 * math.pi))))
         if n == 1:
@@ -167,6 +174,9 @@ def accuracy_map(model: KinematicModel, plan: Plan | NDArray[np.float64], grid: 
         with Progress(len(sizes), "accuracy map", enabled=progress) as bar:
             for size in sizes:
                 q = model.random_poses(size, rng)
+                if cell is not None:  # the feasible workspace only
+                    q = q[np.asarray(cell.feasible(model, q), dtype=bool).reshape(-1)]
+                kept += q.shape[0]
                 rho = position_error_rms(model, cov, q)
                 p = model.measure(q)
                 xs.append(p[:, 0])
@@ -176,6 +186,9 @@ def accuracy_map(model: KinematicModel, plan: Plan | NDArray[np.float64], grid: 
         n_samples = samples
         reach = None
     x, y, v = np.concatenate(xs), np.concatenate(ys), np.concatenate(vs)
+    if x.size == 0:
+        raise InvalidInputError(f"accuracy_map: none of the {n_samples} sampled poses of {model.name!r} is "
+                                "feasible in its cell; sample more (samples=...).")
     if extent is None:
         extent = reach if reach is not None else float(max(np.abs(x).max(), np.abs(y).max()))
     half = 1.02 * float(extent) if float(extent) > 0 else 1.0
@@ -183,7 +196,8 @@ def accuracy_map(model: KinematicModel, plan: Plan | NDArray[np.float64], grid: 
     rho_grid = _bin_max(x, y, v, edges, edges)
     return AccuracyMap(x_edges=edges, y_edges=edges.copy(), rho=rho_grid,
                        rho_max=float(np.nanmax(rho_grid)), rho_min=float(np.nanmin(rho_grid)),
-                       n_samples=int(n_samples), axis_names=(model.meas_names[0], model.meas_names[1]))
+                       n_samples=int(n_samples), axis_names=(model.meas_names[0], model.meas_names[1]),
+                       feasible_fraction=1.0 if cell is None else kept / max(int(n_samples), 1))
 
 
 def joint_space_rho(model: KinematicModel, plan: Plan | NDArray[np.float64],

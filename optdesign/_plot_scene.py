@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["pose_colours", "label_poses", "draw_floor", "draw_cell", "set_equal_3d"]
+__all__ = ["pose_colours", "label_poses", "draw_sight_lines", "draw_floor", "draw_cell", "set_equal_3d"]
 
 
 def pose_colours(n: int) -> list[Any]:
@@ -33,10 +33,26 @@ def pose_colours(n: int) -> list[Any]:
     return [cmap(0.05 + 0.9 * j / max(n - 1, 1)) for j in range(n)]
 
 
-def label_poses(ax: Any, tips: NDArray[np.float64], colours: list[Any]) -> None:
-    """Write each pose's number (1-based, as in the plan file) next to its measured point."""
+def label_poses(ax: Any, tips: NDArray[np.float64], colours: list[Any], first: int = 0) -> None:
+    """Write each pose's number (1-based, as in the plan file; ``first`` poses come before
+    these) next to its measured point."""
     for j, p in enumerate(tips):
-        ax.text(*p, f" {j + 1}", color=colours[j], fontsize=7, fontweight="bold", ha="left", va="bottom")
+        ax.text(*p, f" {first + j + 1}", color=colours[j], fontsize=7, fontweight="bold", ha="left",
+                va="bottom")
+
+
+def draw_sight_lines(ax: Any, cell: Any, markers: NDArray[np.float64]) -> int:
+    """Dotted lines from the tracker (``cell.tracker_position``) to every marker (m, k, 3) of
+    the poses; returns how many were drawn (none without a tracker)."""
+    tracker = getattr(cell, "tracker_position", None)
+    if tracker is None:
+        return 0
+    t = np.asarray(tracker, dtype=float).reshape(3)
+    pts = np.asarray(markers, dtype=float).reshape(-1, 3)
+    for i, p in enumerate(pts):
+        ax.plot(*np.stack([t, p]).T, ":", color="0.35", lw=0.7, alpha=0.7,
+                label="lines of sight" if i == 0 else None)
+    return int(pts.shape[0])
 
 
 def _square(centre: NDArray[np.float64], normal: NDArray[np.float64], half: float) -> NDArray[np.float64]:

@@ -41,7 +41,7 @@ from .plan import Plan
 
 __all__ = ["Picture", "AccuracyMap", "accuracy_map", "joint_space_rho", "plan_covariance",
            "pose_polylines", "plot_accuracy_map", "plot_poses", "plot_std", "PLOT_KINDS",
-           "MATPLOTLIB_MISSING"]
+           "MATPLOTLIB_MISSING", "require_matplotlib", "picture_writer"]
 
 MATPLOTLIB_MISSING = "plotting needs matplotlib: pip install 'optdesign-calib[plot]'"
 #: The kinds of picture, as named on the command line.
@@ -72,7 +72,24 @@ class Picture:
 
 
 # -- drawing ------------------------------------------------------------------------------------
+def require_matplotlib() -> None:
+    """Raise the one-line hint :data:`MATPLOTLIB_MISSING` when matplotlib cannot be imported.
+
+    Called first by every drawing function and by the commands' checks of ``--plot`` / ``--out``,
+    so that a missing matplotlib is said before any work (an accuracy map can take a minute).
+    """
+    import importlib.util
+
+    try:
+        found = importlib.util.find_spec("matplotlib") is not None
+    except (ImportError, ValueError):  # a module entry set to None, a broken install
+        found = False
+    if not found:
+        raise InvalidInputError(MATPLOTLIB_MISSING)
+
+
 def _check_out(out: str | Path | None) -> Path | None:
+    require_matplotlib()
     if out is None:
         return None
     from .formats.files import check_output_path
@@ -230,9 +247,11 @@ def plot_accuracy_map(model: KinematicModel, plans: Plan | Sequence[Plan], out: 
             ax.set_aspect("equal")
             ax.set_xlabel(f"{amap.axis_names[0]} [m]")
             ax.set_ylabel(f"{amap.axis_names[1]} [m]")
-            ax.set_title(f"{_short(lab)}\nmax $\\rho$ = {amap.rho_max * 1e3:.3g} mm", fontsize=10)
+            where = "" if model.cell is None else \
+                f", feasible workspace ({amap.feasible_fraction:.0%} of the samples)"
+            ax.set_title(f"{_short(lab)}\nmax $\\rho$ = {amap.rho_max * 1e3:.3g} mm{where}", fontsize=10)
             per_plan.append({"label": lab, "rho_max_mm": amap.rho_max * 1e3, "rho_min_mm": amap.rho_min * 1e3,
-                             "n_samples": amap.n_samples})
+                             "n_samples": amap.n_samples, "feasible_fraction": amap.feasible_fraction})
         fig.colorbar(im, ax=axs, label=r"$\rho$ [mm] (worst pose in each cell)")
         axs[0].legend(loc="lower left", fontsize=8)
     _save(fig, path)
@@ -273,16 +292,19 @@ def plot_poses(model: KinematicModel, plans: Plan | Sequence[Plan], out: str | P
     labels_ = _labels(plans_, labels)
     for p in plans_:
         evaluate(model, p, where="plot")  # shape, limits, names: the usual messages
-    k = len(plans_)
     lines = [pose_polylines(model, p.q) for p in plans_]
     view = "silhouettes" if all(ln is not None for ln in lines) else "measured_points"
     dims = lines[0].shape[2] if view == "silhouettes" else min(3, model.n_meas)
     cell = getattr(model, "cell", None) if dims == 3 else None
+    panels = _pose_panels(plans_, labels_, lines)
+    k = len(panels)
+    cols = k if len(plans_) > 1 else min(k, 3)
+    rows = -(-k // cols)
     side = 6.0 if dims == 3 else 4.8
-    fig = _figure(side * k, side)
-    for i, (plan, lab, ln) in enumerate(zip(plans_, labels_, lines)):
-        ax = fig.add_subplot(1, k, i + 1, projection="3d" if dims == 3 else None)
-        _draw_plan_poses(ax, model, plan, ln, view, dims, cell)
+    fig = _figure(side * cols, side * rows)
+    for i, (plan, lab, ln, first) in enumerate(panels):
+        ax = fig.add_subplot(rows, cols, i + 1, projection="3d" if dims == 3 else None)
+        _draw_plan_poses(ax, model, plan, ln, view, dims, cell, first)
         names = list(model.meas_names[:dims]) if view == "measured_points" else ["x", "y", "z"][:dims]
         ax.set_xlabel(f"{names[0]} [m]")
         ax.set_ylabel(f"{names[1]} [m]")
@@ -292,17 +314,38 @@ def plot_poses(model: KinematicModel, plans: Plan | Sequence[Plan], out: str | P
             ax.set_aspect("equal")
             ax.grid(True, alpha=0.3)
         what = "poses" if view == "silhouettes" else "measured points (the model gives no joint positions)"
-        ax.set_title(f"{_short(lab)}\n{plan.n_poses} {what}, numbered as in the plan", fontsize=10)
+        span = f"poses {first + 1}-{first + plan.n_poses} of {lab and _short(lab)}" if k > len(plans_) else \
+            f"{_short(lab)}\n{plan.n_poses} {what}"
+        ax.set_title(f"{span}, numbered as in the plan", fontsize=10)
     _save(fig, path)
-    return Picture("poses", fig, path, {"view": view, "cell": cell is not None,
+    return Picture("poses", fig, path, {"view": view, "cell": cell is not None, "panels": k,
                                         "plans": [{"label": lab, "n_poses": p.n_poses}
                                                   for p, lab in zip(plans_, labels_)]})
 
 
+#: Most poses drawn in one panel of a single plan's poses picture; more are split into small
+#: multiples of this many (30 silhouettes in one view overlap beyond reading).
+POSES_PER_PANEL = 10
+
+
+def _pose_panels(plans: list[Plan], labels: list[str], lines: list[Any]) -> list[tuple[Plan, str, Any, int]]:
+    """(plan, label, polylines, first pose index) per panel: one per plan, or a single plan's
+    poses in groups of :data:`POSES_PER_PANEL`."""
+    if len(plans) > 1 or plans[0].n_poses <= POSES_PER_PANEL:
+        return [(p, lab, ln, 0) for p, lab, ln in zip(plans, labels, lines)]
+    plan, lab, ln = plans[0], labels[0], lines[0]
+    out = []
+    for a in range(0, plan.n_poses, POSES_PER_PANEL):
+        b = min(a + POSES_PER_PANEL, plan.n_poses)
+        out.append((plan.replace(q=plan.q[a:b]), lab, None if ln is None else ln[a:b], a))
+    return out
+
+
 def _draw_plan_poses(ax: Any, model: KinematicModel, plan: Plan, ln: NDArray[np.float64] | None,
-                     view: str, dims: int, cell: Any) -> None:
-    """One panel of :func:`plot_poses`: silhouettes or points, numbers, floor and cell."""
-    from ._plot_scene import draw_cell, draw_floor, label_poses, pose_colours, set_equal_3d
+                     view: str, dims: int, cell: Any, first: int = 0) -> None:
+    """One panel of :func:`plot_poses`: silhouettes or points, numbers (from ``first + 1``),
+    floor and cell, and the lines of sight from the tracker to the measured points."""
+    from ._plot_scene import draw_cell, draw_floor, draw_sight_lines, label_poses, pose_colours, set_equal_3d
 
     colours = pose_colours(plan.n_poses)
     if view == "silhouettes":
@@ -322,10 +365,12 @@ def _draw_plan_poses(ax: Any, model: KinematicModel, plan: Plan, ln: NDArray[np.
         tips = model.measure(plan.q)[:, :dims]
         allpts = np.vstack([tips, np.zeros((1, dims))])
         ax.scatter(*tips.T, c=colours, s=18)
-    label_poses(ax, tips, colours)
+    label_poses(ax, tips, colours, first)
     if dims == 3:
         draw_floor(ax, allpts)
         extra = draw_cell(ax, cell, allpts) if cell is not None else []
+        if cell is not None:
+            draw_sight_lines(ax, cell, model.measure(plan.q).reshape(plan.n_poses, -1, 3))
         set_equal_3d(ax, np.vstack([allpts, np.zeros((1, 3)), *extra]))
         ax.view_init(elev=22, azim=-60)
         if cell is not None:

@@ -214,7 +214,8 @@ def test_poses_3d_labels_are_inside_the_picture_and_poses_are_numbered(tmp_path:
     for label in (ax.xaxis.label, ax.yaxis.label, ax.zaxis.label, ax.title):
         assert _inside(label.get_window_extent(renderer), region, pic.figure.dpi), label.get_text()
     # Each pose's number sits at its measured point (the model's own forward kinematics).
-    numbers = {t.get_text().strip(): np.array(t.get_position_3d()) for t in ax.texts}
+    numbers = {t.get_text().strip(): np.array(t.get_position_3d()) for a in pic.figure.axes
+               if hasattr(a, "get_zlim") for t in a.texts}  # 40 poses: small multiples of 10
     tips = model.measure(plan.q)
     assert set(numbers) == {str(j + 1) for j in range(40)}
     for j in range(40):
