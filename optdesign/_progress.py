@@ -21,7 +21,7 @@ import sys
 import time
 from typing import IO, Iterable, Iterator, TypeVar
 
-__all__ = ["Progress", "progress", "progress_enabled"]
+__all__ = ["Progress", "progress", "progress_enabled", "note"]
 
 T = TypeVar("T")
 
@@ -152,3 +152,16 @@ def progress(iterable: Iterable[T], total: int | None = None, desc: str = "",
         for item in iterable:
             yield item
             bar.update()
+
+
+def note(text: str, stream: IO[str] | None = None) -> None:
+    """One line ``optdesign: <text>`` on stderr, when a progress bar would be drawn there.
+
+    For the stages of a long call (which step of a search runs, how much of a cell is
+    feasible), so that a first solve in a cell that takes half a minute says what it does.
+    Nothing is written to a file or a pipe, nor with ``OPTDESIGN_NO_PROGRESS`` set.
+    """
+    s = sys.stderr if stream is None else stream
+    if progress_enabled(s):
+        s.write(f"optdesign: {' '.join(text.split())}\n")
+        s.flush()

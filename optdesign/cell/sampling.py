@@ -92,5 +92,8 @@ def sample_feasible(cell: Any, model: Any, n: int, rng: Any = None, *,
             f"Only {n_found} of the {n} feasible poses asked were found in {drawn} draws in the cell "
             f"of robot {model.name!r}; the constraint {worst!r} rejected most draws "
             f"({rejected.get(worst, 0)} of {drawn}): loosen it.")
+    from .._progress import note
+
+    note(f"cell: {n_found} of {drawn} drawn poses feasible ({n_found / max(drawn, 1):.1%})")
     out = np.concatenate(found)[:n]
     return out

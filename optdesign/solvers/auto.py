@@ -46,6 +46,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .. import criteria
+from .._progress import note
 from .._validation import AnyOf, Bool, Constraint, Instance, Int, NoneOr, Options, Real, Settings, Subset
 from ..criteria import Bounds, Criterion
 from ..errors import InvalidInputError
@@ -408,13 +409,18 @@ class AutoMethod(Method):
             # The bound is computed beside the search, which does not read it (so its plan is
             # the same whether the bound came from the cache or not); certify waits for it.
             pending = ctx.bound or start_bound(ctx.model, ctx.m, ctx.criterion, ctx.effort)
+            note("auto: screened local searches (the bound computed beside them)")
             try:
                 search = screened_search(ctx, search)
             except BaseException:
                 pending.cancel()
                 raise
             return pick_winner(ctx, tighten(ctx, certify(ctx, search, pending)))
+        note("auto: candidate methods (" + ", ".join(n for n in ctx.settings.methods
+                                                     if n not in ("auto", "nlp", "pattern")) + ")")
         search = run_candidate_methods(ctx, search)
+        note(f"auto: polishing the seeds by IPOPT ({len(search.seeds)} so far)")
         search = polish_seeds(ctx, search, () if search.done else search.pending)
         search = random_restarts(ctx, replace(search, pending=()))
+        note("auto: refining and certifying the best plan")
         return pick_winner(ctx, refine(ctx, search))
