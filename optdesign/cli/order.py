@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ._common import PLAN_HELP, add_json_argument, print_json
+from ._common import PLAN_HELP, add_json_argument, add_plan_file_arguments, print_json
 
 HELP = "order a plan's poses for the shortest measuring run (axis speeds, home, safe moves)"
 EXAMPLE = """optdesign order plan.csv --example ur5 --out ordered.csv
@@ -25,6 +25,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "its arrival time and joint values")
     p.add_argument("--degrees", action="store_true",
                    help="--out CSV/JSON and --route in degrees (_deg columns, q_deg)")
+    add_plan_file_arguments(p)
     p.add_argument("--open", action="store_true", help="end at the last pose instead of returning home")
     p.add_argument("--solver", choices=["auto", "exact", "lkh"], default="auto",
                    help="exact dynamic programme, LKH-3, or exact up to 12 poses then LKH-3 (default)")
@@ -41,9 +42,9 @@ def run(args: argparse.Namespace) -> int:
     from ..io import load_example, load_robot
 
     if args.out:
-        from ..io import check_plan_output
+        from ._common import check_plan_file
 
-        check_plan_output(args.out, None, args.degrees)  # a bad output path fails before any work
+        check_plan_file(args.out, args)  # a bad output path fails before any work
     if args.route:
         from ..ordering.route_file import check_route_output
 
@@ -63,20 +64,7 @@ def run(args: argparse.Namespace) -> int:
         if args.json:
             print_json(res.to_dict())
         raise InvalidInputError(f"no safe order: {res.message}")
-    written = {}
-    if args.out:
-        from ..io import save_plan as write_plan
-
-        out_plan = res.plan if res.plan.robot else res.plan.replace(robot=model.name)
-        written["out"] = {"path": args.out, "format": write_plan(out_plan, args.out, None, args.degrees)}
-    if args.route:
-        from ..ordering.route_file import write_route
-
-        written["route"] = {"path": str(write_route(res, args.route, args.degrees))}
-    if args.plot:
-        from ..ordering.plot import plot_route
-
-        written["plot"] = {"path": str(plot_route(res, args.plot).path)}
+    written = write_run_files(res, model, args, out=args.out, route=args.route, plot=args.plot)
     if args.json:
         print_json({**res.to_dict(), "robot": model.name, **written})
         return 0
@@ -85,3 +73,30 @@ def run(args: argparse.Namespace) -> int:
         label = {"out": "ordered plan", "route": "route (every stop, via poses included)", "plot": "route picture"}
         sys.stdout.write(f"{label[what]} written to {d['path']}\n")
     return 0
+
+
+def write_run_files(res, model, args, *, out=None, route=None, plot=None):  # noqa: ANN001, ANN201
+    """Write the ordered plan, the route and the route's picture that were asked for, all or
+    none (a failure of one leaves every file as it was); return what was written, by option."""
+    from ..formats.files import atomic_write_all
+    from ._common import check_plan_file, plan_file_items
+
+    items, written = [], {}
+    degrees = bool(args.degrees)
+    if out:
+        items += plan_file_items(res.plan, out, model, args)
+        written["out"] = {"path": out, "format": check_plan_file(out, args)}
+    if route:
+        from ..ordering.route_file import check_route_output, route_csv
+
+        items.append((check_route_output(route), route_csv(res, degrees)))
+        written["route"] = {"path": str(route)}
+    if plot:
+        from ..ordering.plot import plot_route
+        from ..plot import _check_out, picture_writer
+
+        path = _check_out(plot)
+        items.append((path, picture_writer(plot_route(res).figure, path)))
+        written["plot"] = {"path": str(plot)}
+    atomic_write_all(items)
+    return written

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from ._common import add_json_argument, add_robot_arguments, print_json, robot_from_args
+from ._common import add_json_argument, add_plan_file_arguments, add_robot_arguments, print_json, robot_from_args
 from ._sequential import add_sequential_arguments, design_kwargs, run_target, wants_target
 
 HELP = "design the measurement poses for a robot"
@@ -53,7 +53,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--time-budget", type=float, metavar="SECONDS",
                    help="stop searching after this many seconds and return the best plan so far "
-                   "(status user_limit; methods auto and nlp)")
+                   "(> 0; status user_limit; methods auto and nlp)")
     p.add_argument("--effort", type=_effort, metavar="LEVEL",
                    help="how much auto searches: 0-3 or fast, default, thorough, exhaustive "
                    "(default 1); with a seed it alone decides the plan, --time-budget only caps it")
@@ -64,6 +64,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="choose the plan among these poses only (a plan file: same columns as a plan)")
     p.add_argument("--out", metavar="PLAN", help="write the plan to this file (.csv, .json, or .yaml for FIGAROH)")
     p.add_argument("--degrees", action="store_true", help="write CSV in degrees (_deg columns), JSON as q_deg")
+    add_plan_file_arguments(p)
     p.add_argument("--order", action="store_true",
                    help="put the poses in the order of the shortest safe measuring run (needs axis "
                         "speeds: a [motion] table, or a URDF's <limit velocity>; see optdesign order)")
@@ -129,9 +130,9 @@ def sweep_path(path: str, m: int) -> str:
 def run(args: argparse.Namespace) -> int:
     counts = parse_poses(args.poses)
     if args.out is not None:  # '' too: an empty name is refused, not silently ignored
-        from ..io import check_plan_output
+        from ._common import check_plan_file
 
-        check_plan_output(args.out, degrees=args.degrees)  # fail before solving, not after
+        check_plan_file(args.out, args)  # fail before solving, not after
     if args.route is not None:
         from ..errors import InvalidInputError
         from ..ordering.route_file import check_route_output
@@ -144,6 +145,10 @@ def run(args: argparse.Namespace) -> int:
         from ..motion import check_home, motion_of
         from ..ordering.safe import safety_of
 
+        from ..limits import check_limit
+
+        if counts[0] is not None:  # the plan must be orderable before it is designed
+            check_limit(counts[0], "MAX_ORDER_POSES", "the pose count of --order", "solve")
         mo = motion_of(model, where="solve --order")  # no axis speeds: one line before any work
         if mo.home is not None:  # ... nor a home pose in collision with the cell
             check_home(model, mo.home, "solve --order", safe=safety_of(model))
@@ -174,6 +179,8 @@ def knob_options(args: argparse.Namespace) -> dict[str, object]:
         value = getattr(args, knob, None)
         if value is None:
             continue
+        if knob == "time_budget" and not value > 0:  # nan too; inf is refused by the methods
+            raise InvalidInputError(f"--time-budget must be a number of seconds > 0; got {value}.")
         names = KNOBS[knob].get(args.method)
         if names is None:
             have = ", ".join(KNOBS[knob])
@@ -195,8 +202,9 @@ def _solve(args: argparse.Namespace, model, poses: int | None):  # noqa: ANN001,
 
 def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa: ANN001
     from ..evaluation import format_evaluation
-    from ..io import save_plan as write_plan
+    from ..formats.files import atomic_write_all
     from ..result import STATUSES
+    from ._common import plan_file_items
 
     res = _solve(args, model, poses)   # Ctrl-C raises KeyboardInterrupt: nothing is written
     ordering = None
@@ -204,12 +212,12 @@ def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa
         res, ordering = _ordered(res, model)
         if ordering is None:
             return EXIT_NO_PLAN
-    if args.out and res.plan is not None:
-        write_plan(res.plan, args.out, degrees=args.degrees)
-    if args.route and ordering is not None:
-        from ..ordering.route_file import write_route
+    if ordering is not None:
+        from .order import write_run_files
 
-        write_route(ordering, args.route, args.degrees)
+        write_run_files(ordering, model, args, out=args.out, route=args.route)
+    elif args.out and res.plan is not None:
+        atomic_write_all(plan_file_items(res.plan, args.out, model, args))
     if args.json:
         d = res.to_dict()
         if args.out and res.plan is not None:
@@ -273,19 +281,23 @@ def _run_sweep(args: argparse.Namespace, model, counts: list[int]) -> int:  # no
 
     from .._progress import Progress
     from ..evaluation import format_std
-    from ..io import save_plan as write_plan
+    from ..formats.files import atomic_write_all
+    from ._common import plan_file_items
 
     rows, results = [], []
     with Progress(len(counts), "solve") as bar:
         for m in counts:
             rows.append((m, _solve(args, model, m)))
             bar.update()
-    # Written once every count is solved: Ctrl-C during the sweep leaves no file behind.
+    # Written once every count is solved, all or none: Ctrl-C during the sweep, or a file that
+    # cannot be written, leaves no file changed.
+    items = []
     for m, res in rows:
-        out = None
         if args.out and res.plan is not None:
-            out = sweep_path(args.out, m)
-            write_plan(res.plan, out, degrees=args.degrees)
+            items += plan_file_items(res.plan, sweep_path(args.out, m), model, args)
+    atomic_write_all(items)
+    for m, res in rows:
+        out = sweep_path(args.out, m) if args.out and res.plan is not None else None
         d = res.to_dict()
         d["out"] = out
         results.append(d)
