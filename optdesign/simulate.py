@@ -6,7 +6,8 @@ One run of the simulation
    1 mm for lengths and 0.1 deg for angles by default),
 2. measures the robot with those deviations at the plan's poses,
    ``y = model.measure(q, true) + noise`` with Gaussian noise of std
-   ``model.noise_std`` per measured row,
+   ``model.noise_std`` per measured row (with a pose-dependent noise model, the
+   covariance R_k of each pose, ``model.whitening``),
 3. identifies the parameters by nonlinear least squares on the full model
    (``scipy.optimize.least_squares``, Levenberg-Marquardt, with a central
    finite-difference Jacobian of ``model.measure`` at the current estimate:
@@ -168,13 +169,17 @@ class SimulationResult:
 
 # -- identification -------------------------------------------------------------------------
 def _fd_jacobian(model: KinematicModel, q: NDArray[np.float64], x: NDArray[np.float64],
-                 w: NDArray[np.float64]) -> NDArray[np.float64]:
+                 w: NDArray[np.float64], W: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """Weighted Jacobian (m*r, p) of ``measure(q, x)`` at ``x``, by central differences.
 
     One pair of ``measure`` calls per parameter, each vectorised over the poses;
     the protocol's ``jacobian`` cannot serve here, it holds at the nominal robot only.
+    ``W`` (m, r, r), when given, whitens each pose's rows instead of the per-row ``w``.
     """
-    return (finite_difference_jacobian(model, q, x, _FD_STEP) * w[None, :, None]).reshape(-1, x.size)
+    J = finite_difference_jacobian(model, q, x, _FD_STEP)
+    if W is not None:
+        return np.matmul(W, J).reshape(-1, x.size)
+    return (J * w[None, :, None]).reshape(-1, x.size)
 
 
 def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float64],
@@ -183,7 +188,9 @@ def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float6
     """Identify the parameter deviations from measurements by nonlinear least squares.
 
     Minimises ``sum(((measure(q, x) - y) / noise_std)**2)`` over ``x`` with
-    Levenberg-Marquardt on the full nonlinear model.
+    Levenberg-Marquardt on the full nonlinear model; with a pose-dependent noise model
+    (``model.whitening``) the residual of pose k is ``R_k^{-1/2} (measure - y)``, R_k taken
+    at the nominal robot.
 
     Parameters
     ----------
@@ -211,13 +218,16 @@ def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float6
     from scipy.optimize import least_squares
 
     w = 1.0 / np.asarray(model.noise_std, dtype=float)
+    W = model.whitening(q)
     x0 = np.zeros(model.n_params) if x0 is None else np.asarray(x0, dtype=float)
 
     def resid(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        if W is not None:
+            return np.einsum("mij,mj->mi", W, model.measure(q, x) - y).reshape(-1)
         return ((model.measure(q, x) - y) * w).reshape(-1)
 
     def jac(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        return _fd_jacobian(model, q, x, w)
+        return _fd_jacobian(model, q, x, w, W)
 
     # xtol 1e-12: a relative step of 1e-12 is far below any noise level, and tighter tolerances only
     # add Jacobian evaluations (2p measure calls each) without moving the estimate.
@@ -235,12 +245,14 @@ def _run_chunk(model: KinematicModel, q: NDArray[np.float64], dev_std: NDArray[n
     rng = np.random.default_rng(seed_seq)
     p = model.n_params
     noise = np.asarray(model.noise_std, dtype=float)
+    W = model.whitening(q)  # pose-dependent noise: draws R_k^{1/2} z = W_k^{-1} z
     errors = np.empty((n_runs, p))
     sq = np.zeros(workspace_q.shape[0])
     worst_nfev, bad = 0, 0
     for k in range(n_runs):
         true = rng.standard_normal(p) * dev_std
-        y = model.measure(q, true) + rng.standard_normal((q.shape[0], noise.size)) * noise
+        z = rng.standard_normal((q.shape[0], noise.size))
+        y = model.measure(q, true) + (z * noise if W is None else np.linalg.solve(W, z[..., None])[..., 0])
         est, nfev, ok = identify(model, q, y)
         errors[k] = est - true
         d = model.measure(workspace_q, est) - model.measure(workspace_q, true)

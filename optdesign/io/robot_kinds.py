@@ -39,6 +39,12 @@ DH and modified DH (``kind = "dh"`` or ``"mdh"``)::
     tool_rpy_deg = [0, 0, 0]
     noise_std_m = 5e-5               # a number or [sx, sy, sz] (every marker)
     noise_std_rad = 1e-4             # pose only: a number or 3 numbers
+    # or a laser tracker's noise (instead of noise_std_m): std = a + b * range, along and
+    # across the line of sight from the tracker ([constraints.tracker] position_m, or here)
+    noise_model = "tracker"
+    distance_std_m = [1e-5, 3e-7]
+    transverse_std_m = [1.5e-5, 6e-6]
+    tracker_position_m = [2.0, 0.0, 0.5]
 
     [parameters]
     base = true                      # the 6 base-frame parameters
@@ -81,7 +87,8 @@ __all__ = ["build_planar", "build_dh", "build_mdh", "build_urdf", "serial_option
 
 #: Keys of [robot] that every serial kind accepts (each kind adds its own).
 COMMON_ROBOT_KEYS = {"name", "kind", "description", "base_xyz_m", "base_rpy_deg", "joint_names"}
-_MEAS_KEYS = {"kind", "markers_m", "tool_xyz_m", "tool_rpy_deg", "noise_std_m", "noise_std_rad"}
+_MEAS_KEYS = {"kind", "markers_m", "tool_xyz_m", "tool_rpy_deg", "noise_std_m", "noise_std_rad",
+              "noise_model", "distance_std_m", "transverse_std_m", "tracker_position_m"}
 _PARAM_KEYS = {"base", "tool", "identifiable", "angle_scale_m", "identifiable_poses", "identifiable_seed"}
 _SERIAL_TABLES = ("robot", "measurement", "parameters")
 #: The top-level tables each kind reads (the loader adds the optional set-up tables).
@@ -131,6 +138,58 @@ def _noise(val: Any, key: str, where: str) -> Any:
             raise RobotFileError(f"{where}: '{key}' must be > 0; got {val!r}.")
         return arr
     return number(val, key, where, positive=True)
+
+
+def _tracker_noise(cfg: dict[str, Any], meas: dict[str, Any], where: str) -> dict[str, Any]:
+    """The Measurement keywords of ``noise_model`` (empty for the default isotropic noise)."""
+    model = meas.get("noise_model", "isotropic")
+    if model not in ("isotropic", "tracker"):
+        raise RobotFileError(f"{where}: [measurement] noise_model must be \"isotropic\" or \"tracker\"; "
+                             f"got {model!r}.")
+    keys = ("distance_std_m", "transverse_std_m", "tracker_position_m")
+    if model == "isotropic":
+        given = [k for k in keys if k in meas]
+        if given:
+            raise RobotFileError(f"{where}: {given[0]} in [measurement] is for noise_model = \"tracker\".")
+        return {}
+    if "noise_std_m" in meas:
+        raise RobotFileError(f"{where}: noise_std_m is the isotropic noise; with noise_model = \"tracker\" "
+                             "give distance_std_m and transverse_std_m.")
+    out: dict[str, Any] = {"noise_model": "tracker"}
+    for key in ("distance_std_m", "transverse_std_m"):
+        if key not in meas:
+            raise RobotFileError(f"{where}: noise_model = \"tracker\" needs {key} = [a_m, b_m_per_m] "
+                                 "in [measurement] (std = a + b * range).")
+        val = number_list(meas[key], key, where, 2, "a_m, b_m_per_m")
+        if val[0] <= 0 or val[1] < 0:
+            raise RobotFileError(f"{where}: {key} = {val.tolist()} in [measurement] must have a > 0 and "
+                                 "b >= 0 (std = a + b * range).")
+        out[key] = (float(val[0]), float(val[1]))
+    out["tracker_position_m"] = _tracker_positions(cfg, meas, where)
+    return out
+
+
+def _tracker_positions(cfg: dict[str, Any], meas: dict[str, Any], where: str) -> NDArray[np.float64]:
+    """The tracker position(s) of the noise model: [measurement] tracker_position_m or the
+    [constraints.tracker] table(s) (read here, before the cell is parsed, since the identifiable
+    parameters are found with the noise)."""
+    cons = cfg.get("constraints")
+    trk = cons.get("tracker") if isinstance(cons, dict) else None
+    if "tracker_position_m" in meas:
+        if trk is not None:
+            raise RobotFileError(f"{where}: the tracker position is given twice (tracker_position_m in "
+                                 "[measurement] and [constraints.tracker]); keep one.")
+        return number_list(meas["tracker_position_m"], "tracker_position_m", where, 3, "x, y, z")[None, :]
+    tables = trk if isinstance(trk, list) else [trk] if isinstance(trk, dict) else []
+    if not tables:
+        raise RobotFileError(f"{where}: noise_model = \"tracker\" needs the tracker position: "
+                             "tracker_position_m in [measurement] or position_m in [constraints.tracker].")
+    out = []
+    for t in tables:
+        if not isinstance(t, dict) or "position_m" not in t:
+            raise RobotFileError(f"{where}: [constraints.tracker] needs 'position_m'.")
+        out.append(number_list(t["position_m"], "position_m", where, 3, "x, y, z"))
+    return np.array(out)
 
 
 def _placement(tab: dict[str, Any], stem: str, where: str) -> NDArray[np.float64] | None:
@@ -187,7 +246,7 @@ def serial_options(cfg: dict[str, Any], where: str) -> SerialOptions:
         tool_params=flag(pars, "tool", True, where, "parameters"),
         noise_std_m=_noise(meas.get("noise_std_m", 1e-4), "noise_std_m", where),
         noise_std_rad=_noise(meas.get("noise_std_rad", 1e-4), "noise_std_rad", where),
-        angle_scale_m=scale)
+        angle_scale_m=scale, **_tracker_noise(cfg, meas, where))
     return SerialOptions(
         name=name, description=desc, measurement=measurement,
         identifiable=flag(pars, "identifiable", True, where, "parameters"),

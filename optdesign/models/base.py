@@ -193,19 +193,68 @@ class KinematicModel(ABC):
         """The same Jacobian as a CasADi expression (r, p) of a symbolic pose ``q`` (n, 1)."""
 
     # -- shared helpers ----------------------------------------------------------
-    def weighted_jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Jacobian with each measured row divided by its noise std: (m, r, p).
+    @property
+    def noise_model(self) -> Any:
+        """The pose-dependent noise of the position rows (:class:`~optdesign.models.noise.TrackerNoise`),
+        or None: every row has its constant ``noise_std``."""
+        return getattr(self, "noise", None)
 
-        ``sum_k Jw_k^T Jw_k`` is the Fisher information matrix of the parameters.
+    def _position_count(self) -> int:
+        """Measured position rows (the first ones; orientation rows ``rx, ry, rz`` follow)."""
+        return sum(1 for n in self.meas_names if n not in ("rx", "ry", "rz"))
+
+    def whitening(self, q: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """``R_k^{-1/2}`` (m, r, r) of each pose's measurement noise, or None for the constant
+        per-row ``noise_std`` (whose whitening is the diagonal ``1 / noise_std``)."""
+        noise = self.noise_model
+        if noise is None:
+            return None
+        y = np.asarray(self.measure(np.atleast_2d(np.asarray(q, dtype=float))), dtype=float)
+        m, r = y.shape
+        npos = self._position_count()
+        Wp = noise.point_whitening(y[:, :npos].reshape(m, npos // 3, 3))
+        W = np.zeros((m, r, r))
+        for j in range(npos // 3):
+            W[:, 3 * j:3 * j + 3, 3 * j:3 * j + 3] = Wp[:, j]
+        sig = np.asarray(self.noise_std, dtype=float)
+        for i in range(npos, r):
+            W[:, i, i] = 1.0 / sig[i]
+        return W
+
+    def weighted_jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Jacobian whitened by each pose's noise: (m, r, p).
+
+        ``sum_k Jw_k^T Jw_k`` is the Fisher information matrix of the parameters. With the
+        constant per-row noise each row is divided by its std; with a pose-dependent noise
+        model (:attr:`noise_model`) each pose's block is ``R_k^{-1/2} J_k``.
         """
-        return self.jacobian(q) / self.noise_std[None, :, None]
+        W = self.whitening(q)
+        if W is None:
+            return self.jacobian(q) / self.noise_std[None, :, None]
+        return np.matmul(W, self.jacobian(q))
+
+    def symbolic_nominal_measure(self, q: Any) -> Any:
+        """The nominal measurement (r, 1) as a CasADi expression of one symbolic pose (noise models need it)."""
+        from ..errors import InvalidInputError
+
+        raise InvalidInputError(f"Robot {self.name!r} has no symbolic measurement for a pose-dependent "
+                                "noise model.")
 
     def symbolic_weighted_jacobian(self, q: Any) -> Any:
-        """CasADi form of :meth:`weighted_jacobian` for one symbolic pose."""
+        """CasADi form of :meth:`weighted_jacobian` for one symbolic pose (``R^{-1/2}(q)`` included,
+        so the NLP's derivatives are exact when the noise depends on the pose)."""
         import casadi as ca
 
-        w = ca.DM(1.0 / np.asarray(self.noise_std))
-        return ca.diag(w) @ self.symbolic_jacobian(q)
+        noise = self.noise_model
+        if noise is None:
+            w = ca.DM(1.0 / np.asarray(self.noise_std))
+            return ca.diag(w) @ self.symbolic_jacobian(q)
+        y = self.symbolic_nominal_measure(q)
+        npos = self._position_count()
+        blocks = [noise.symbolic_point_whitening(y[3 * j:3 * j + 3]) for j in range(npos // 3)]
+        sig = np.asarray(self.noise_std, dtype=float)
+        blocks += [ca.DM(1.0 / sig[i]) for i in range(npos, self.n_meas)]
+        return ca.diagcat(*blocks) @ self.symbolic_jacobian(q)
 
     def information_diagonal_per_pose(self) -> NDArray[np.float64] | None:
         """Diagonal of one pose's information matrix when it does not depend on the pose.
@@ -271,4 +320,7 @@ def model_fingerprint(model: KinematicModel, *extra: Any) -> str:
         h.update(np.ascontiguousarray(arr).tobytes())
     h.update(repr((type(model).__name__, tuple(model.param_names), tuple(model.joint_names),
                    repr(getattr(model, "cell", None))) + extra).encode())
+    noise = getattr(model, "noise_model", None)
+    if noise is not None:  # only then: the digests of the constant-noise models stay as they were
+        h.update(noise.key().encode())
     return h.hexdigest()[:32]

@@ -86,6 +86,9 @@ class ChainBuilder:
         meas = measurement
         tool_params = meas.tool_params
         noise_std_m, noise_std_rad, angle_scale_m = meas.noise_std_m, meas.noise_std_rad, meas.angle_scale_m
+        noise = meas.noise()
+        if noise is not None:  # the position rows' std at range 0 (there the tracker noise is isotropic)
+            noise_std_m = noise.transverse_std_m[0]
         if meas.kind == "pose":
             self.frame(np.eye(4) if meas.tool is None else meas.tool, "tool" if tool_params else None)
             mk = np.zeros((0, 3))
@@ -110,4 +113,4 @@ class ChainBuilder:
             lower=lo, upper=hi, param_names=tuple(self.names), param_kinds=tuple(self.kinds),
             measurement=meas.kind, markers=mk if meas.kind == "position" else np.zeros((1, 3)),
             marker_params=bool(tool_params and meas.kind == "position"), noise_std=sig,
-            angle_scale_m=scale, name=name, description=description)
+            angle_scale_m=scale, name=name, description=description, noise=noise)

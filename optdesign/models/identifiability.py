@@ -274,6 +274,11 @@ class BaseParameterModel(KinematicModel):
         return self.full.noise_std
 
     @property
+    def noise(self) -> Any:
+        """The full model's pose-dependent noise model, or None."""
+        return getattr(self.full, "noise", None)
+
+    @property
     def param_names(self) -> tuple[str, ...]:  # type: ignore[override]
         return self.report.base_names
 
@@ -340,6 +345,9 @@ class BaseParameterModel(KinematicModel):
 
     def symbolic_jacobian(self, q: Any) -> Any:
         return self.full.symbolic_jacobian(q)[:, [int(j) for j in self._idx]]
+
+    def symbolic_nominal_measure(self, q: Any) -> Any:
+        return self.full.symbolic_nominal_measure(q)
 
 
 def identifiable_model(model: KinematicModel, n_poses: int = 200, seed: int = 0,

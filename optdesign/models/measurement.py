@@ -16,10 +16,12 @@ from numpy.typing import NDArray
 
 from .._validation import readonly
 from ..errors import RobotFileError
+from .noise import TrackerNoise
 
 __all__ = ["Measurement", "as_measurement"]
 
 _KINDS = ("position", "pose")
+_NOISE_MODELS = ("isotropic", "tracker")
 
 
 def _matrix4(val: Any, key: str) -> NDArray[np.float64] | None:
@@ -54,6 +56,14 @@ class Measurement:
         Noise std of the position rows (m) and of the orientation rows (rad, pose only).
     angle_scale_m : float, optional
         Lever arm of the angle parameters (m); default the chain's reach bound.
+    noise_model : {"isotropic", "tracker"}
+        ``"isotropic"``: the constant ``noise_std_m`` per position row. ``"tracker"``: a laser
+        tracker's noise (:class:`~optdesign.models.noise.TrackerNoise`), std ``a + b * range``
+        along (``distance_std_m``) and across (``transverse_std_m``) the line of sight from
+        ``tracker_position_m``; orientation rows (pose) keep ``noise_std_rad``.
+    distance_std_m, transverse_std_m : (a, b), tracker only
+    tracker_position_m : 3 floats, tracker only
+        The tracker's position (m) in the measurement frame.
 
     Examples
     --------
@@ -70,6 +80,10 @@ class Measurement:
     noise_std_m: Any = 1e-4
     noise_std_rad: Any = 1e-4
     angle_scale_m: float | None = None
+    noise_model: str = "isotropic"
+    distance_std_m: Any = None
+    transverse_std_m: Any = None
+    tracker_position_m: Any = None
 
     def __post_init__(self) -> None:
         if self.kind not in _KINDS:
@@ -85,6 +99,26 @@ class Measurement:
         for key in ("base_params", "tool_params"):
             if not isinstance(getattr(self, key), (bool, np.bool_)):
                 raise RobotFileError(f"Measurement '{key}' must be True or False; got {getattr(self, key)!r}.")
+        if self.noise_model not in _NOISE_MODELS:
+            raise RobotFileError(f"measurement noise_model must be 'isotropic' or 'tracker'; "
+                                 f"got {self.noise_model!r}.")
+        tracker_keys = ("distance_std_m", "transverse_std_m", "tracker_position_m")
+        if self.noise_model == "isotropic":
+            given = [k for k in tracker_keys if getattr(self, k) is not None]
+            if given:
+                raise RobotFileError(f"measurement {given[0]} is for noise_model = 'tracker'.")
+        else:
+            missing = [k for k in tracker_keys if getattr(self, k) is None]
+            if missing:
+                raise RobotFileError(f"measurement noise_model = 'tracker' needs {missing[0]}"
+                                     + (" (or a [constraints.tracker] position_m in a robot file)."
+                                        if missing[0] == "tracker_position_m" else "."))
+            object.__setattr__(self, "_noise", TrackerNoise(self.tracker_position_m, self.distance_std_m,
+                                                            self.transverse_std_m, "measurement"))
+
+    def noise(self) -> TrackerNoise | None:
+        """The pose-dependent noise model, or None for the constant (isotropic) noise std."""
+        return self.__dict__.get("_noise")
 
 
 def as_measurement(measurement: "Measurement | str") -> Measurement:

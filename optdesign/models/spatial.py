@@ -98,6 +98,9 @@ class SerialModel(KinematicModel):
     angle_scale_m : float
         Lever arm of every angle parameter (m), > 0.
     name, description : str
+    noise : TrackerNoise, optional
+        Pose-dependent noise of the position rows (:mod:`optdesign.models.noise`); None: the
+        constant ``noise_std``.
     """
 
     ops: tuple[Op, ...] = field(repr=False)
@@ -114,6 +117,7 @@ class SerialModel(KinematicModel):
     angle_scale_m: float
     name: str = "serial"
     description: str = ""
+    noise: Any = None
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -379,6 +383,11 @@ class SerialModel(KinematicModel):
                 v = v + ca.vertcat(*ps[self._n_chain_params + 3 * j:self._n_chain_params + 3 * j + 3])
             rows.append(T[:3, :3] @ v + T[:3, 3])
         return ca.vertcat(*rows)
+
+    def symbolic_nominal_measure(self, q: Any) -> Any:
+        """The nominal measurement (r, 1) of one symbolic pose (the points a noise model sees)."""
+        ca = casadi_backend().ca
+        return self.symbolic_measure(q, ca.SX.zeros(self.n_params))
 
     def _symbolic_jacobian_function(self) -> Any:
         fn = self._cache.get("sym_jac")

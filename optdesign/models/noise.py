@@ -1,0 +1,140 @@
+"""The noise of a laser tracker: anisotropic along the line of sight, growing with range.
+
+A tracker measures a marker's distance (interferometer or absolute distance meter) and two
+angles (encoders). Its published accuracy is a distance term and a transverse term, each
+``a + b * range``; the noise of one measured point is then the ellipsoid
+
+    R = U diag(s_r^2, s_t^2, s_t^2) U^T,   s_r = a_r + b_r rho,   s_t = a_t + b_t rho,
+
+with U's first column the unit line of sight ``u`` from the tracker to the marker and
+``rho`` their distance. The whitening of the measurement Jacobian is the symmetric
+``R^{-1/2} = I / s_t + (1 / s_r - 1 / s_t) u u^T`` (no transverse basis is needed), so that
+``sum_k J_k^T R_k^{-1} J_k`` is the information matrix. It depends on the pose through the
+marker's position, so the models apply it in the numpy weighted Jacobian and in its CasADi
+form alike (:meth:`optdesign.models.base.KinematicModel.weighted_jacobian`).
+
+The range is ``sqrt(|x - t|^2 + eps^2)`` with ``eps`` = :data:`RANGE_EPS_M`: smooth
+everywhere (the NLP differentiates it), equal to the distance to far below a micrometre for
+any real marker, and at a marker on the tracker (range 0) the line of sight vanishes
+(``u = 0``) and the noise is isotropic with the transverse std ``a_t``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validation import readonly
+from ..errors import RobotFileError
+
+__all__ = ["TrackerNoise", "RANGE_EPS_M"]
+
+#: Regularisation of the range (m): keeps R smooth at a marker on the tracker.
+RANGE_EPS_M = 1e-6
+
+
+def _pair(val: Any, key: str, where: str) -> tuple[float, float]:
+    try:
+        arr = np.array(val, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise RobotFileError(f"{where}: '{key}' must be [a_m, b_m_per_m] (std = a + b * range).") from None
+    if arr.size != 2 or not np.all(np.isfinite(arr)):
+        raise RobotFileError(f"{where}: '{key}' must be 2 finite numbers [a_m, b_m_per_m] "
+                             f"(std = a + b * range); got {val!r}.")
+    if arr[0] <= 0 or arr[1] < 0:
+        raise RobotFileError(f"{where}: '{key}' = {arr.tolist()} must have a > 0 and b >= 0 "
+                             "(std = a + b * range is a length at every range).")
+    return float(arr[0]), float(arr[1])
+
+
+@dataclass(frozen=True, eq=False)
+class TrackerNoise:
+    """Range-dependent anisotropic noise of the position rows, seen from tracker stations.
+
+    Parameters
+    ----------
+    stations : array (S, 3)
+        Tracker positions (m, the measurement frame, as ``[constraints.tracker]``).
+    distance_std_m, transverse_std_m : (a, b)
+        Std along and across the line of sight: ``a + b * range`` (m, m per m); a > 0, b >= 0.
+    where : str
+        Named in error messages.
+
+    Examples
+    --------
+    >>> n = TrackerNoise([[2.0, 0, 0]], (1e-5, 3e-7), (1.5e-5, 6e-6))
+    >>> W = n.point_whitening(np.array([[[0.0, 0, 0]]]))[0, 0]   # marker 2 m along -x
+    >>> round(1 / W[0, 0], 9), round(1 / W[1, 1], 9)            # s_r, s_t
+    (1.06e-05, 2.7e-05)
+    """
+
+    stations: Any
+    distance_std_m: tuple[float, float]
+    transverse_std_m: tuple[float, float]
+    where: str = "measurement"
+
+    def __post_init__(self) -> None:
+        try:
+            st = np.array(self.stations, dtype=float).reshape(-1, 3)
+        except (TypeError, ValueError):
+            raise RobotFileError(f"{self.where}: the tracker position must be [x, y, z] in metres.") from None
+        if st.shape[0] < 1 or not np.all(np.isfinite(st)):
+            raise RobotFileError(f"{self.where}: the tracker position must be finite [x, y, z] in metres.")
+        object.__setattr__(self, "stations", readonly(st))
+        object.__setattr__(self, "distance_std_m", _pair(self.distance_std_m, "distance_std_m", self.where))
+        object.__setattr__(self, "transverse_std_m", _pair(self.transverse_std_m, "transverse_std_m",
+                                                           self.where))
+
+    @property
+    def n_stations(self) -> int:
+        """Number of tracker stations S."""
+        return int(self.stations.shape[0])
+
+    def key(self) -> str:
+        """A string naming the noise exactly (for caches of compiled kernels and relaxations)."""
+        return repr(("tracker", self.stations.tolist(), self.distance_std_m, self.transverse_std_m,
+                     RANGE_EPS_M))
+
+    # -- numpy ---------------------------------------------------------------------------------------
+    def stds(self, points: NDArray[np.float64], station: Any = 0
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Distance std, transverse std and unit line of sight (u = 0 at the tracker) of points (..., 3)."""
+        t = self._station_points(points, station)
+        d = points - t
+        rho = np.sqrt(np.einsum("...i,...i->...", d, d) + RANGE_EPS_M ** 2)
+        (ar, br), (at, bt) = self.distance_std_m, self.transverse_std_m
+        return ar + br * rho, at + bt * rho, d / rho[..., None]
+
+    def _station_points(self, points: NDArray[np.float64], station: Any) -> NDArray[np.float64]:
+        s = np.asarray(station, dtype=int)
+        t = self.stations[s]  # (3,) or (m, 3) for a station per pose
+        if t.ndim == 2 and points.ndim == 3:
+            t = t[:, None, :]
+        return t
+
+    def point_whitening(self, points: NDArray[np.float64], station: Any = 0) -> NDArray[np.float64]:
+        """``R^{-1/2}`` (m, k, 3, 3) of marker points (m, k, 3); ``station`` one index or one per pose."""
+        sr, stt, u = self.stds(points, station)
+        uu = u[..., :, None] * u[..., None, :]
+        return np.eye(3) / stt[..., None, None] + (1.0 / sr - 1.0 / stt)[..., None, None] * uu
+
+    def point_covariance(self, points: NDArray[np.float64], station: Any = 0) -> NDArray[np.float64]:
+        """``R`` (m, k, 3, 3) of marker points (m, k, 3) (for drawing the noise)."""
+        sr, stt, u = self.stds(points, station)
+        uu = u[..., :, None] * u[..., None, :]
+        return np.eye(3) * stt[..., None, None] ** 2 + (sr ** 2 - stt ** 2)[..., None, None] * uu
+
+    # -- CasADi --------------------------------------------------------------------------------------
+    def symbolic_point_whitening(self, x: Any, station: int = 0) -> Any:
+        """``R^{-1/2}`` (3, 3) of one symbolic marker point ``x`` (3, 1): the same formula."""
+        import casadi as ca
+
+        d = x - ca.DM(self.stations[station].reshape(3, 1))
+        rho = ca.sqrt(ca.dot(d, d) + RANGE_EPS_M ** 2)
+        (ar, br), (at, bt) = self.distance_std_m, self.transverse_std_m
+        sr, stt = ar + br * rho, at + bt * rho
+        u = d / rho
+        return ca.DM.eye(3) / stt + (1.0 / sr - 1.0 / stt) * (u @ u.T)

@@ -1,0 +1,256 @@
+"""The laser tracker's noise model (range-dependent, anisotropic) against independent truths.
+
+Truths: an information matrix sum J^T R^-1 J written here (R built from the tracker position
+with an explicit orthonormal basis U, J by central differences of the robot's positions);
+the exact NLP derivatives against central differences of the numpy criterion; certified
+bounds (efficiency <= 1); a Monte-Carlo calibration drawing the anisotropic noise, whose
+whitened errors must have unit variance.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import optdesign
+from optdesign import criteria as C
+from optdesign.errors import RobotFileError
+from optdesign.io.examples import example_path
+from optdesign.io.robot_files import robot_from_dict
+from optdesign.models.noise import RANGE_EPS_M, TrackerNoise
+from optdesign.simulate import simulate
+
+DIST = [1e-5, 3e-7]        # a current tracker: 10 um + 0.3 um/m along the line of sight
+TRANS = [1.5e-5, 6e-6]     # and 15 um + 6 um/m across it
+TRACKER = [2.5, 0.3, 0.4]
+
+
+def _cfg(name: str = "ur5", **meas) -> dict:
+    p = Path(example_path(name))
+    cfg = tomllib.loads(p.read_text())
+    m = cfg.setdefault("measurement", {})
+    m.pop("noise_std_m", None)
+    if meas.get("kind") == "pose":
+        m.pop("markers_m", None)
+    m.update(noise_model="tracker", distance_std_m=DIST, transverse_std_m=TRANS)
+    m.update(meas)
+    return cfg
+
+
+def _model(name: str = "ur5", **meas):
+    meas.setdefault("tracker_position_m", TRACKER)
+    return robot_from_dict(_cfg(name, **meas), Path(example_path(name)).parent, f"robot file '{name}'")
+
+
+@pytest.fixture(scope="module")
+def ur5t():
+    return _model(markers_m=[[0.05, 0.0, 0.03]])
+
+
+def _independent_information(model, q, tracker, noise_rad=None, h=1e-6):
+    """sum_k J_k^T R_k^-1 J_k from the positions alone: R = U diag(sr^2, st^2, st^2) U^T."""
+    p, r = model.n_params, model.n_meas
+    M = np.zeros((p, p))
+    y0 = model.measure(q)
+    J = np.empty((q.shape[0], r, p))
+    for i in range(p):
+        e = np.zeros(p)
+        e[i] = h
+        J[:, :, i] = (model.measure(q, e) - model.measure(q, -e)) / (2 * h)
+    npos = 3 if noise_rad is not None else r
+    for k in range(q.shape[0]):
+        R = np.zeros((r, r))
+        for j in range(npos // 3):
+            d = y0[k, 3 * j:3 * j + 3] - np.asarray(tracker)
+            rho = np.linalg.norm(d)
+            u = d / rho
+            # two unit vectors across the line of sight, by Gram-Schmidt on a fixed axis
+            a = np.array([0.0, 0.0, 1.0]) if abs(u[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+            v = a - (a @ u) * u
+            v /= np.linalg.norm(v)
+            U = np.column_stack([u, v, np.cross(u, v)])
+            s = np.array([DIST[0] + DIST[1] * rho, TRANS[0] + TRANS[1] * rho, TRANS[0] + TRANS[1] * rho])
+            R[3 * j:3 * j + 3, 3 * j:3 * j + 3] = U @ np.diag(s ** 2) @ U.T
+        for i in range(npos, r):
+            R[i, i] = noise_rad ** 2
+        M += J[k].T @ np.linalg.solve(R, J[k])
+    return M
+
+
+# -- 1. evaluate equals an independent sum J^T R^-1 J ---------------------------------------------
+def test_evaluate_equals_independent_information(ur5t) -> None:
+    q = ur5t.random_poses(30, np.random.default_rng(1))
+    ev = optdesign.evaluate(ur5t, q, bounds=None)
+    M = _independent_information(ur5t, q, TRACKER)
+    np.testing.assert_allclose(np.linalg.inv(ev.covariance), M, rtol=1e-5, atol=1e-6 * np.abs(M).max())
+    assert ev.log_det == pytest.approx(np.linalg.slogdet(M)[1], abs=1e-5)
+    # and it is not the isotropic information at either std (the anisotropy matters)
+    iso = optdesign.evaluate(_iso(), q, bounds=None)
+    assert abs(iso.log_det - ev.log_det) > 1.0
+
+
+def _iso():
+    cfg = _cfg(markers_m=[[0.05, 0.0, 0.03]])
+    for k in ("noise_model", "distance_std_m", "transverse_std_m"):
+        cfg["measurement"].pop(k)
+    cfg["measurement"]["noise_std_m"] = TRANS[0]
+    return robot_from_dict(cfg, Path(example_path("ur5")).parent, "iso")
+
+
+def test_several_markers_each_own_line_of_sight() -> None:
+    model = _model(markers_m=[[0.05, 0.0, 0.03], [-0.04, 0.06, 0.02]])
+    q = model.random_poses(12, np.random.default_rng(2))
+    M = _independent_information(model, q, TRACKER)
+    B = model.weighted_jacobian(q)
+    np.testing.assert_allclose(np.einsum("kri,krj->ij", B, B), M, rtol=1e-5, atol=1e-6 * np.abs(M).max())
+
+
+def test_pose_measurement_whitens_the_position_rows_only() -> None:
+    model = _model(kind="pose", tool_xyz_m=[0.0, 0.05, 0.1], noise_std_rad=2e-4)
+    q = model.random_poses(10, np.random.default_rng(3))
+    M = _independent_information(model, q, TRACKER, noise_rad=2e-4)
+    B = model.weighted_jacobian(q)
+    np.testing.assert_allclose(np.einsum("kri,krj->ij", B, B), M, rtol=1e-5, atol=1e-6 * np.abs(M).max())
+
+
+def test_marker_at_the_tracker_is_isotropic_transverse() -> None:
+    n = TrackerNoise([[1.0, 2.0, 3.0]], DIST, TRANS)
+    W = n.point_whitening(np.array([[[1.0, 2.0, 3.0]]]))[0, 0]
+    np.testing.assert_allclose(W, np.eye(3) / (TRANS[0] + TRANS[1] * RANGE_EPS_M), rtol=1e-12)
+    # far off, the whitening is the inverse square root of R (checked by squaring)
+    x = np.array([[[3.0, -1.0, 0.5]]])
+    W = n.point_whitening(x)[0, 0]
+    np.testing.assert_allclose(W @ n.point_covariance(x)[0, 0] @ W, np.eye(3), atol=1e-12)
+
+
+def test_tracker_position_from_constraints_and_cell() -> None:
+    cfg = _cfg("ur5-cell", markers_m=[[0.08, 0.0, 0.06]])
+    m = robot_from_dict(cfg, Path(example_path("ur5-cell")).parent, "cell")
+    np.testing.assert_array_equal(m.noise_model.stations[0], m.cell.tracker.position)
+
+
+# -- validation: one line each ------------------------------------------------------------------------
+@pytest.mark.parametrize("meas, msg", [
+    ({"distance_std_m": [-1e-5, 0.0]}, "a > 0 and b >= 0"),
+    ({"transverse_std_m": [1e-5, -1e-6]}, "a > 0 and b >= 0"),
+    ({"transverse_std_m": [1e-5]}, "2 entries"),
+    ({"noise_std_m": 1e-4}, "noise_std_m is the isotropic noise"),
+    ({"noise_model": "laser"}, "noise_model must be"),
+    ({"tracker_position_m": None}, "needs the tracker position"),
+])
+def test_bad_tracker_noise_is_one_line(meas, msg) -> None:
+    cfg = _cfg(tracker_position_m=TRACKER)
+    for k, v in meas.items():
+        if v is None:
+            cfg["measurement"].pop(k)
+        else:
+            cfg["measurement"][k] = v
+    with pytest.raises(RobotFileError, match=msg) as e:
+        robot_from_dict(cfg, ".", "f")
+    assert "\n" not in str(e.value)
+
+
+def test_tracker_keys_without_the_tracker_model_refused() -> None:
+    cfg = tomllib.loads(Path(example_path("ur5")).read_text())
+    cfg["measurement"]["distance_std_m"] = DIST
+    with pytest.raises(RobotFileError, match="is for noise_model"):
+        robot_from_dict(cfg, ".", "f")
+
+
+def test_tracker_position_given_twice_refused() -> None:
+    cfg = _cfg("ur5-cell", tracker_position_m=TRACKER)
+    with pytest.raises(RobotFileError, match="given twice"):
+        robot_from_dict(cfg, Path(example_path("ur5-cell")).parent, "f")
+
+
+# -- 2. the NLP's exact derivatives include dR/dq ----------------------------------------------------
+def test_nlp_derivatives_of_the_whitened_objective(ur5t) -> None:
+    pytest.importorskip("casadi")
+    from optdesign.solvers.nlp.engine import Engine
+
+    m = 12
+    eng = Engine(ur5t, m, C.D)
+    x = ur5t.random_poses(m, np.random.default_rng(4)).reshape(-1)
+    d = eng.derivatives(x, 2)
+
+    def value(xx):  # the numpy criterion: -log det (sum Jw^T Jw) / p
+        B = ur5t.weighted_jacobian(xx.reshape(m, -1))
+        return -np.linalg.slogdet(np.einsum("kri,krj->ij", B, B))[1] / ur5t.n_params
+
+    h, eye = 1e-6, np.eye(x.size)
+    g_fd = np.array([(value(x + h * e) - value(x - h * e)) / (2 * h) for e in eye])
+    np.testing.assert_allclose(d.grad, g_fd, rtol=0, atol=1e-6 * np.abs(g_fd).max())
+    # the noise's own share of the gradient is not negligible (R depends on q)
+    iso = Engine(_iso(), m, C.D).derivatives(x, 1).grad
+    assert np.abs(iso - d.grad).max() > 1e-2 * np.abs(g_fd).max()
+    H_fd = np.array([(eng.derivatives(x + h * e, 1).grad - eng.derivatives(x - h * e, 1).grad) / (2 * h)
+                     for e in eye[:8]])
+    np.testing.assert_allclose(d.hess[:8], H_fd, rtol=0, atol=1e-5 * np.abs(H_fd).max())
+
+
+def test_kernel_cache_key_includes_the_noise(ur5t) -> None:
+    from optdesign.models.base import model_fingerprint
+
+    moved = _model(markers_m=[[0.05, 0.0, 0.03]], tracker_position_m=[2.5, 0.3, 0.41])
+    assert model_fingerprint(ur5t) != model_fingerprint(moved) != model_fingerprint(_iso())
+
+
+# -- 3. the design methods run on it, and their efficiencies are at most 1 ------------------------------
+def _arm3(tracker=(1.0, 0.3, 0.6), noise="tracker"):
+    from optdesign.models import Measurement
+    from optdesign.models.dh import dh_model
+    from optdesign.models.identifiability import identifiable_model
+
+    meas = (Measurement(markers=[[0.05, 0.0, 0.03]], noise_model="tracker", distance_std_m=DIST,
+                        transverse_std_m=TRANS, tracker_position_m=tracker)
+            if noise == "tracker" else Measurement(markers=[[0.05, 0.0, 0.03]], noise_std_m=TRANS[0]))
+    return identifiable_model(dh_model([0.0, 0.4, 0.3], [np.pi / 2, 0.0, 0.0], [0.3, 0.0, 0.0],
+                                       measurement=meas, name="arm3"))
+
+
+@pytest.fixture(scope="module")
+def arm3t():
+    return _arm3()
+
+
+@pytest.mark.parametrize("method", ["nlp", "exchange", "relax", "auto"])
+def test_design_methods_with_tracker_noise(method, arm3t) -> None:
+    opts = {"effort": 0} if method == "auto" else {"n_candidates": 300} if method != "nlp" else {}
+    res = optdesign.design(arm3t, 8, method=method, seed=0, **opts)
+    ev = optdesign.evaluate(arm3t, res.plan)  # against the bound certified for 8 poses
+    M = _independent_information(arm3t, res.plan.q, (1.0, 0.3, 0.6))
+    assert ev.log_det == pytest.approx(np.linalg.slogdet(M)[1], abs=1e-4)
+    assert ev.d_efficiency is not None and ev.d_efficiency <= 1 + 1e-9
+    if ev.a_efficiency is not None:
+        assert ev.a_efficiency <= 1 + 1e-9
+    # the tracker-aware plan beats the isotropic model's plan under the tracker noise
+    if method == "nlp":
+        iso = optdesign.design(_arm3(noise="iso"), 8, method="nlp", seed=0)
+        assert ev.log_det >= optdesign.evaluate(arm3t, iso.plan.q, bounds=None).log_det - 1e-6
+
+
+# -- 4. Monte-Carlo with the anisotropic noise reproduces the predicted std ---------------------------
+def test_simulate_draws_the_anisotropic_noise() -> None:
+    model = _arm3()
+    q = model.random_poses(20, np.random.default_rng(5))
+    # deviations of 20 um / 20 urad: the linear regime, where the predicted covariance is exact
+    # (and the least squares converge in a few steps)
+    res = simulate(model, q, runs=200, seed=1, n_jobs=1, workspace=10,
+                   deviation_std={"length": 2e-5, "angle": 2e-5})
+    ev = optdesign.evaluate(model, q, bounds=None)
+    np.testing.assert_allclose(res.predicted_std, ev.std, rtol=1e-12)
+    # each empirical std within 4 sd (1 / sqrt(2 N) = 5 %) of the prediction, their mean within 5 %
+    assert np.all(np.abs(res.ratio - 1.0) < 0.2)
+    assert np.mean(res.ratio) == pytest.approx(1.0, rel=0.05)
+    # whitened errors C^{-1/2} e are N(0, I): their mean square over 200 x p draws is 1 within
+    # sqrt(2 / (200 p)) ~ 2.7 % (1 sd)
+    L = np.linalg.cholesky(np.linalg.inv(ev.covariance))
+    assert np.mean((res.errors @ L) ** 2) == pytest.approx(1.0, rel=0.05)
+    # the same errors against the isotropic prediction at the transverse std at range 0: far off
+    iso = optdesign.evaluate(_arm3(noise="iso"), q, bounds=None)
+    Li = np.linalg.cholesky(np.linalg.inv(iso.covariance))
+    assert np.mean((res.errors @ Li) ** 2) > 1.5
