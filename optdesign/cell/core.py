@@ -120,6 +120,9 @@ class Cell:
     planes : tuple of Plane
     marker_box : MarkerBox or None
     tracker : Tracker or None
+    stations : tuple of Tracker
+        Further tracker stations (``[[constraints.tracker]]``); each pose is checked against
+        the station nearest to its marker, the one that measures it.
     self_collision : SelfCollision or None
     """
 
@@ -130,6 +133,7 @@ class Cell:
     marker_box: MarkerBox | None = None
     tracker: Tracker | None = None
     self_collision: SelfCollision | None = None
+    stations: tuple[Tracker, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "link_radius", readonly(np.asarray(self.link_radius, dtype=float)))
@@ -193,7 +197,8 @@ class Cell:
         if not costly:
             return None
         cheap = replace(self, self_collision=None,
-                        tracker=None if t is None else replace(t, line_of_sight=False))
+                        tracker=None if t is None else replace(t, line_of_sight=False),
+                        stations=tuple(replace(s, line_of_sight=False) for s in self.stations))
         return cheap, self
 
     def feasible(self, model: Any, q: Any) -> NDArray[np.bool_]:
@@ -266,8 +271,26 @@ class Cell:
 
     def _tracker_columns(self, model: Any, q: NDArray[np.float64], P: NDArray[np.float64],
                          R: NDArray[np.float64] | None, seg_names: tuple[str, ...]) -> list[tuple[Any, ...]]:
-        t = self.tracker
-        assert t is not None
+        assert self.tracker is not None
+        if not self.stations:
+            return self._station_columns(self.tracker, model, q, P, R, seg_names)
+        # Several stations: each pose is measured (and checked) from its nearest one.
+        trackers = (self.tracker, *self.stations)
+        near = np.argmin([np.linalg.norm(P[:, -1] - t.position, axis=1) for t in trackers], axis=0)
+        per = [{c[0]: c for c in self._station_columns(t, model, q, P, R, seg_names)} for t in trackers]
+        cols = []
+        for name in dict.fromkeys(k for d in per for k in d):
+            ref = next(d[name] for d in per if name in d)
+            amount, index = np.zeros(q.shape[0]), np.full(q.shape[0], -1)
+            for s, d in enumerate(per):
+                on = near == s
+                if name in d:
+                    amount[on], index[on] = d[name][2][on], d[name][3][on]
+            cols.append((name, ref[1], amount, index, ref[4]))
+        return cols
+
+    def _station_columns(self, t: Tracker, model: Any, q: NDArray[np.float64], P: NDArray[np.float64],
+                         R: NDArray[np.float64] | None, seg_names: tuple[str, ...]) -> list[tuple[Any, ...]]:
         marker = P[:, -1]
         none = np.full(q.shape[0], -1)
         cols: list[tuple[Any, ...]] = []
@@ -342,6 +365,8 @@ class Cell:
             out.append(f"marker box {self.marker_box.lower.tolist()} .. {self.marker_box.upper.tolist()} m")
         if self.tracker is not None:
             out.append(f"tracker at {self.tracker.position.tolist()} m")
+        for t in self.stations:
+            out.append(f"tracker station at {t.position.tolist()} m")
         if self.self_collision is not None:
             kind = "collision shapes" if self.self_collision.meshes is not None else "capsules"
             out.append(f"self-collision on the {kind}")

@@ -231,10 +231,21 @@ def parse_constraints(table: dict[str, Any], model: Any, where: str, *,
     if len(set(names)) != len(names):
         raise RobotFileError(f"{where}: two planes are named {next(n for n in names if names.count(n) > 1)!r}.")
     box = _sub(table, "marker_box", where)
-    trk = _sub(table, "tracker", where)
+    trk_val = table.get("tracker")
+    trks = [_tracker_table(t, where) for t in trk_val] if isinstance(trk_val, list) else \
+        [] if trk_val is None else [_sub(table, "tracker", where)]
+    trackers = [_tracker(t, model, where) for t in trks]
     sc = _sub(table, "self_collision", where)
     return Cell(skeleton=skel, link_radius=radius, joint_margin=_margin(table, model, where),
                 planes=planes, marker_box=None if box is None else _marker_box(box, where),
-                tracker=None if trk is None else _tracker(trk, model, where),
+                tracker=trackers[0] if trackers else None, stations=tuple(trackers[1:]),
                 self_collision=None if sc is None else _self_collision(
                     sc, model, where, _robot_file(where, robot_file)))
+
+
+def _tracker_table(val: Any, where: str) -> dict[str, Any]:
+    """One table of ``[[constraints.tracker]]`` (several tracker stations)."""
+    if not isinstance(val, dict):
+        raise RobotFileError(f"{where}: each [[constraints.tracker]] must be a table.")
+    _keys(val, "tracker", where)
+    return val

@@ -81,7 +81,9 @@ def constraint_rows(cell: Any, model: Any, q: Any, inflation: float = 1.1) -> li
         for i, c in enumerate("xyz"):
             rows.append(("marker_box", marker[i], float(cell.marker_box.lower[i]),
                          float(cell.marker_box.upper[i])))
-    if cell.tracker is not None:
+    if cell.tracker is not None and not cell.stations:
+        # several stations: the station follows the pose (nearest), not a smooth row; the
+        # exact check after the NLP keeps or exchanges each pose
         rows += _tracker_rows(cell, model, q, P, inflation, ca)
     if sc is not None and sc.meshes is None:
         rows += _self_collision_rows(cell, P, inflation, ca)

@@ -251,7 +251,7 @@ class KinematicModel(ABC):
             return ca.diag(w) @ self.symbolic_jacobian(q)
         y = self.symbolic_nominal_measure(q)
         npos = self._position_count()
-        blocks = [noise.symbolic_point_whitening(y[3 * j:3 * j + 3]) for j in range(npos // 3)]
+        blocks = [noise.symbolic_point_whitening(y[3 * j:3 * j + 3], y[0:3]) for j in range(npos // 3)]
         sig = np.asarray(self.noise_std, dtype=float)
         blocks += [ca.DM(1.0 / sig[i]) for i in range(npos, self.n_meas)]
         return ca.diagcat(*blocks) @ self.symbolic_jacobian(q)

@@ -102,6 +102,9 @@ class ChainBuilder:
                     for c in "xyz":
                         self.param(f"{tag}_d{c}", "length")
             sig = np.tile(vec3(noise_std_m, "noise_std_m"), k)
+        if noise is not None and meas.kind == "position":
+            for pname, kind in noise.station_param_names():
+                self.param(pname, kind)
         lo = np.asarray(lower, dtype=float)
         hi = np.asarray(upper, dtype=float)
         pris = {j: max(abs(lo[j]), abs(hi[j])) for j, t in enumerate(joint_types) if t == "prismatic"}

@@ -99,6 +99,17 @@ class TrackerNoise:
                      RANGE_EPS_M))
 
     # -- numpy ---------------------------------------------------------------------------------------
+    def assign(self, points: NDArray[np.float64]) -> NDArray[np.int64]:
+        """The station measuring each pose (m,): the one nearest to its first marker (points (m, k, 3)).
+
+        A function of the pose, so that every method, bound and simulation sees the same
+        measurement; the nearest station is the one with the smallest noise, both stds growing
+        with range.
+        """
+        x = np.asarray(points, dtype=float)[:, 0, :]
+        d2 = np.sum((x[:, None, :] - self.stations[None, :, :]) ** 2, axis=2)
+        return np.argmin(d2, axis=1)
+
     def stds(self, points: NDArray[np.float64], station: Any = 0
              ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Distance std, transverse std and unit line of sight (u = 0 at the tracker) of points (..., 3)."""
@@ -115,21 +126,108 @@ class TrackerNoise:
             t = t[:, None, :]
         return t
 
-    def point_whitening(self, points: NDArray[np.float64], station: Any = 0) -> NDArray[np.float64]:
-        """``R^{-1/2}`` (m, k, 3, 3) of marker points (m, k, 3); ``station`` one index or one per pose."""
+    def point_whitening(self, points: NDArray[np.float64], station: Any = None) -> NDArray[np.float64]:
+        """``R^{-1/2}`` (m, k, 3, 3) of marker points (m, k, 3); ``station`` one index or one per
+        pose (default: :meth:`assign`)."""
+        if station is None:
+            station = self.assign(points)
         sr, stt, u = self.stds(points, station)
         uu = u[..., :, None] * u[..., None, :]
         return np.eye(3) / stt[..., None, None] + (1.0 / sr - 1.0 / stt)[..., None, None] * uu
 
-    def point_covariance(self, points: NDArray[np.float64], station: Any = 0) -> NDArray[np.float64]:
+    def point_covariance(self, points: NDArray[np.float64], station: Any = None) -> NDArray[np.float64]:
         """``R`` (m, k, 3, 3) of marker points (m, k, 3) (for drawing the noise)."""
+        if station is None:
+            station = self.assign(points)
         sr, stt, u = self.stds(points, station)
         uu = u[..., :, None] * u[..., None, :]
         return np.eye(3) * stt[..., None, None] ** 2 + (sr ** 2 - stt ** 2)[..., None, None] * uu
 
+    # -- the frames of the stations after the first -----------------------------------------------------
+    @property
+    def n_station_params(self) -> int:
+        """Frame parameters of the stations after the first: 6 each (the first is the reference,
+        its frame error the base parameters')."""
+        return 6 * (self.n_stations - 1)
+
+    def station_param_names(self) -> list[tuple[str, str]]:
+        """(name, kind) of each station frame parameter: ``station<k>_dx, ..., station<k>_drz``."""
+        return [(f"station{k + 1}_{c}", "length" if c[1] != "r" else "angle")
+                for k in range(1, self.n_stations) for c in ("dx", "dy", "dz", "drx", "dry", "drz")]
+
+    def station_errors(self, points: NDArray[np.float64], nominal: NDArray[np.float64],
+                       e: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Points (m, k, 3) as seen from stations whose frames moved by the small twists ``e``.
+
+        A station k moved by (dt, dw) reports ``x - dt - dw x (x - t_k)`` (the first-order
+        rigid motion, which is all the Jacobian uses); the station is the one :meth:`assign`
+        gives the nominal points.
+        """
+        s = self.assign(nominal)
+        out = np.array(points, dtype=float)
+        for k in range(1, self.n_stations):
+            on = s == k
+            dt, dw = e[6 * (k - 1):6 * k - 3], e[6 * k - 3:6 * k]
+            out[on] = points[on] - dt - np.cross(dw, points[on] - self.stations[k])
+        return out
+
+    def station_columns(self, nominal: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Jacobian columns (m, 3k, 6 (S - 1)) of the station frame parameters at nominal points (m, k, 3)."""
+        m, nk = nominal.shape[:2]
+        s = self.assign(nominal)
+        out = np.zeros((m, 3 * nk, self.n_station_params))
+        for k in range(1, self.n_stations):
+            on = np.flatnonzero(s == k)
+            c = 6 * (k - 1)
+            for j in range(nk):
+                d = nominal[on, j] - self.stations[k]
+                out[on, 3 * j:3 * j + 3, c:c + 3] = -np.eye(3)
+                # d/dw of -(w x d) = d x w = [d]_x w
+                out[on, 3 * j, c + 4], out[on, 3 * j, c + 5] = -d[:, 2], d[:, 1]
+                out[on, 3 * j + 1, c + 3], out[on, 3 * j + 1, c + 5] = d[:, 2], -d[:, 0]
+                out[on, 3 * j + 2, c + 3], out[on, 3 * j + 2, c + 4] = -d[:, 1], d[:, 0]
+        return out
+
+    def symbolic_station_errors(self, rows: list[Any], e: list[Any]) -> list[Any]:
+        """CasADi form of :meth:`station_errors`: marker points ``rows`` (3, 1 each), twists ``e``."""
+        import casadi as ca
+
+        sel = self.symbolic_selection(rows[0])
+        out = []
+        for x in rows:
+            for k in range(1, self.n_stations):
+                dt = ca.vertcat(*e[6 * (k - 1):6 * k - 3])
+                dw = ca.vertcat(*e[6 * k - 3:6 * k])
+                x = x - sel[k] * (dt + ca.cross(dw, x - ca.DM(self.stations[k].reshape(3, 1))))
+            out.append(x)
+        return out
+
     # -- CasADi --------------------------------------------------------------------------------------
-    def symbolic_point_whitening(self, x: Any, station: int = 0) -> Any:
-        """``R^{-1/2}`` (3, 3) of one symbolic marker point ``x`` (3, 1): the same formula."""
+    def symbolic_selection(self, x0: Any) -> list[Any]:
+        """One-hot indicators (CasADi scalars) of the station :meth:`assign` picks for the
+        symbolic first marker ``x0`` (3, 1); piecewise constant in the pose."""
+        import casadi as ca
+
+        d2 = [ca.sumsqr(x0 - ca.DM(t.reshape(3, 1))) for t in self.stations]
+        sel = []
+        for k in range(self.n_stations):
+            # nearest, the lowest index winning ties (as numpy's argmin)
+            conds = [d2[k] < d2[j] for j in range(k)] + [d2[k] <= d2[j] for j in range(k + 1, self.n_stations)]
+            c = ca.SX(1.0)
+            for cond in conds:
+                c = c * ca.if_else(cond, 1.0, 0.0)
+            sel.append(c)
+        return sel
+
+    def symbolic_point_whitening(self, x: Any, x0: Any = None) -> Any:
+        """``R^{-1/2}`` (3, 3) of one symbolic marker point ``x`` (3, 1), seen from the station
+        assigned by the first marker ``x0`` (default ``x``): the same formula."""
+        if self.n_stations == 1:
+            return self._symbolic_one(x, 0)
+        sel = self.symbolic_selection(x if x0 is None else x0)
+        return sum(sel[k] * self._symbolic_one(x, k) for k in range(self.n_stations))
+
+    def _symbolic_one(self, x: Any, station: int) -> Any:
         import casadi as ca
 
         d = x - ca.DM(self.stations[station].reshape(3, 1))

@@ -163,7 +163,11 @@ class SerialModel(KinematicModel):
         set_(self, "param_kinds", tuple(self.param_kinds))
         set_(self, "param_scales",
              readonly(np.where(np.array(self.param_kinds) == "angle", scale, 1.0)))
-        set_(self, "_n_chain_params", p - (3 * mk.shape[0] if self.marker_params else 0))
+        ns = 0 if self.noise is None else self.noise.n_station_params
+        if ns and self.measurement != "position":
+            raise RobotFileError(f"{where}: several tracker stations need a position measurement.")
+        set_(self, "_n_station_params", ns)
+        set_(self, "_n_chain_params", p - (3 * mk.shape[0] if self.marker_params else 0) - ns)
         if self.measurement == "pose":
             meas: tuple[str, ...] = ("x", "y", "z", "rx", "ry", "rz")
         elif mk.shape[0] == 1:
@@ -175,6 +179,7 @@ class SerialModel(KinematicModel):
     param_scales: NDArray[np.float64] = field(init=False, repr=False)
     meas_names: tuple[str, ...] = field(init=False, repr=False)
     _n_chain_params: int = field(init=False, repr=False)
+    _n_station_params: int = field(init=False, repr=False)
 
     def __getstate__(self) -> dict[str, Any]:
         # The cached CasADi function is rebuilt on demand; models pickle without it (multiprocessing).
@@ -243,7 +248,8 @@ class SerialModel(KinematicModel):
     def _marker_points(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         mk = np.array(self.markers)
         if self.marker_params:
-            mk = mk + p[self._n_chain_params:].reshape(-1, 3)
+            nc = self._n_chain_params
+            mk = mk + p[nc:nc + mk.size].reshape(-1, 3)
         return mk
 
     def measure(self, q: NDArray[np.float64], params: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
@@ -255,6 +261,9 @@ class SerialModel(KinematicModel):
             dR = T[:, :3, :3] @ np.swapaxes(T0[:, :3, :3], 1, 2)
             return np.concatenate([T[:, :3, 3], rotvec_from_matrix(dR)], axis=1)
         pts = np.einsum("mij,kj->mki", T[:, :3, :3], self._marker_points(p)) + T[:, None, :3, 3]
+        if self._n_station_params:
+            nominal = pts if params is None else self.measure(q).reshape(pts.shape)
+            pts = self.noise.station_errors(pts, nominal, p[-self._n_station_params:])
         return pts.reshape(q.shape[0], -1)
 
     def jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -264,6 +273,9 @@ class SerialModel(KinematicModel):
         chunk = 8192  # keeps the per-parameter frames of one chunk in cache
         for s in range(0, m, chunk):
             out[s:s + chunk] = self._jacobian_chunk(q[s:s + chunk])
+        if self._n_station_params:
+            out[:, :, -self._n_station_params:] = self.noise.station_columns(
+                self.measure(q).reshape(m, -1, 3))
         return out
 
     def _jacobian_schedule(self) -> tuple[list[tuple[Any, ...]], NDArray[np.float64], NDArray[np.bool_]]:
@@ -382,6 +394,8 @@ class SerialModel(KinematicModel):
             if self.marker_params:
                 v = v + ca.vertcat(*ps[self._n_chain_params + 3 * j:self._n_chain_params + 3 * j + 3])
             rows.append(T[:3, :3] @ v + T[:3, 3])
+        if self._n_station_params:
+            rows = self.noise.symbolic_station_errors(rows, ps[-self._n_station_params:])
         return ca.vertcat(*rows)
 
     def symbolic_nominal_measure(self, q: Any) -> Any:

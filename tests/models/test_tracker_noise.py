@@ -254,3 +254,108 @@ def test_simulate_draws_the_anisotropic_noise() -> None:
     iso = optdesign.evaluate(_arm3(noise="iso"), q, bounds=None)
     Li = np.linalg.cholesky(np.linalg.inv(iso.covariance))
     assert np.mean((res.errors @ Li) ** 2) > 1.5
+
+
+# -- several stations ------------------------------------------------------------------------------------
+STATIONS = ([1.0, 0.3, 0.6], [-0.6, 0.9, 0.4])
+
+
+def _arm3_two(stations=STATIONS):
+    from optdesign.models import Measurement
+    from optdesign.models.dh import dh_model
+
+    meas = Measurement(markers=[[0.05, 0.0, 0.03]], noise_model="tracker", distance_std_m=DIST,
+                       transverse_std_m=TRANS, tracker_position_m=stations)
+    return dh_model([0.0, 0.4, 0.3], [np.pi / 2, 0.0, 0.0], [0.3, 0.0, 0.0], measurement=meas, name="arm3s")
+
+
+def _info_with_stations(model, q, assign):
+    """sum J^T R^-1 J for a given station per pose: J of the chain by central differences of the
+    positions, the station's 6 columns of its frame error written here (-I, [x - t]_x)."""
+    S = len(STATIONS)
+    chain = model.n_params - 6 * (S - 1)
+    M = np.zeros((model.n_params, model.n_params))
+    h = 1e-6
+    y0 = model.measure(q)
+    for k in range(q.shape[0]):
+        J = np.zeros((3, model.n_params))
+        for i in range(chain):
+            e = np.zeros(model.n_params)
+            e[i] = h
+            # the chain's columns do not depend on the station: difference the positions seen from
+            # the first one (no station parameter moves)
+            J[:, i] = (model.measure(q[k:k + 1], e) - model.measure(q[k:k + 1], -e))[0] / (2 * h)
+        s = assign[k]
+        x, t = y0[k], np.asarray(STATIONS[s])
+        if s > 0:
+            d = x - t
+            c = chain + 6 * (s - 1)
+            J[:, c:c + 3] = -np.eye(3)
+            J[:, c + 3:c + 6] = np.array([[0, -d[2], d[1]], [d[2], 0, -d[0]], [-d[1], d[0], 0]])
+        u = (x - t) / np.linalg.norm(x - t)
+        rho = np.linalg.norm(x - t)
+        sr, st = DIST[0] + DIST[1] * rho, TRANS[0] + TRANS[1] * rho
+        Rinv = np.eye(3) / st ** 2 + (1 / sr ** 2 - 1 / st ** 2) * np.outer(u, u)
+        M += J.T @ Rinv @ J
+    return M
+
+
+def test_two_stations_information_and_frame_parameters() -> None:
+    model = _arm3_two()
+    assert model.param_names[-6:] == ("station2_dx", "station2_dy", "station2_dz",
+                                      "station2_drx", "station2_dry", "station2_drz")
+    q = model.random_poses(16, np.random.default_rng(7))
+    near = np.argmin([np.linalg.norm(model.measure(q) - np.asarray(t), axis=1) for t in STATIONS], axis=0)
+    assert 0 < near.sum() < q.shape[0]       # both stations measure some poses
+    B = model.weighted_jacobian(q)
+    M = _info_with_stations(model, q, near)
+    np.testing.assert_allclose(np.einsum("kri,krj->ij", B, B), M, rtol=1e-5, atol=1e-6 * np.abs(M).max())
+    # the analytic Jacobian (with the station columns) against central differences of measure
+    from optdesign.models.base import finite_difference_jacobian
+    np.testing.assert_allclose(model.jacobian(q), finite_difference_jacobian(model, q), atol=1e-8)
+
+
+def test_two_stations_symbolic_matches_numpy() -> None:
+    ca = pytest.importorskip("casadi")
+    model = _arm3_two()
+    qs = ca.SX.sym("q", 3)
+    f = ca.Function("f", [qs], [model.symbolic_weighted_jacobian(qs)])
+    q = model.random_poses(10, np.random.default_rng(8))
+    B = model.weighted_jacobian(q)
+    for k in range(10):
+        np.testing.assert_allclose(np.asarray(f(q[k])), B[k], rtol=1e-9, atol=1e-9 * np.abs(B).max())
+
+
+def test_station_choice_against_brute_force() -> None:
+    # Every assignment of the 2 stations to 9 poses (512), with the station frames identified:
+    # the model's information is the one of the nearest-station assignment, and the report's
+    # per-station log det shares are those of the brute-force sums.
+    import itertools
+
+    from optdesign._stations import station_report
+    from optdesign.models.identifiability import identifiable_model
+
+    model = _arm3_two()
+    ident = identifiable_model(model)
+    idx = np.asarray(ident.report.base_index)
+    assert set(range(model.n_params - 6, model.n_params)) <= set(idx.tolist())  # frames identifiable
+    q = model.random_poses(9, np.random.default_rng(11))
+
+    def log_det(qq, a):
+        sign, ld = np.linalg.slogdet(_info_with_stations(model, qq, np.asarray(a))[np.ix_(idx, idx)])
+        return ld if sign > 0 else -np.inf
+
+    B = ident.weighted_jacobian(q)
+    ld_model = np.linalg.slogdet(np.einsum("kri,krj->ij", B, B))[1]
+    lds = {a: log_det(q, a) for a in itertools.product(range(2), repeat=9)}
+    near = tuple(int(v) for v in np.argmin(
+        [np.linalg.norm(model.measure(q) - np.asarray(t), axis=1) for t in STATIONS], axis=0))
+    assert ld_model == pytest.approx(lds[near], abs=1e-6)
+    assert ld_model <= max(lds.values()) + 1e-9
+    rep = station_report(ident, q)
+    assert [r["poses"] for r in rep] == [near.count(0), near.count(1)]
+    for r in rep:
+        kept = [k for k in range(9) if near[k] != r["station"] - 1]
+        ldk = log_det(q[kept], np.array(near)[kept]) if kept else -np.inf
+        expected = ld_model - ldk if np.isfinite(ldk) else np.inf
+        assert r["log_det_contribution"] == pytest.approx(expected, abs=1e-5)
