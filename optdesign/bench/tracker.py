@@ -56,10 +56,18 @@ def _model(noise: str = "tracker", stations: int = 1) -> Any:
 
 
 def _worst_scaled_std(model: Any, q: Any) -> float:
+    """Largest std of the robot's scaled parameters (the station frames' left out), m."""
     from ..evaluation import evaluate
 
     ev = evaluate(model, q)
-    return float(np.max(np.asarray(ev.std) * np.asarray(model.param_scales)))
+    robot = np.array([not n.startswith("station") for n in model.param_names])
+    return float(np.max((np.asarray(ev.std) * np.asarray(model.param_scales))[robot]))
+
+
+def _feasible_fraction(model: Any, ctx: Context, n: int = 2000) -> float:
+    """Fraction of uniform random poses the cell accepts (each seen from its nearest station)."""
+    q = model.random_poses(n, np.random.default_rng(ctx.seed + 7))
+    return float(model.cell.feasible(model, q).mean())
 
 
 def _row(label: str, model: Any, res: Any, bounds: Any, secs: float, ctx: Context) -> dict[str, Any]:
@@ -81,7 +89,7 @@ def _design(model: Any, m: int, ctx: Context) -> tuple[Any, float]:
 
 
 def run(ctx: Context) -> dict[str, Any]:
-    m = 12 if ctx.quick else 20
+    m = 16 if ctx.quick else 24
     trk, iso = _model("tracker"), _model("isotropic")
     ctx.log(f"  tracker: m = {m}, tracker-aware plan")
     res_t, s_t = _design(trk, m, ctx)
@@ -102,18 +110,17 @@ def run(ctx: Context) -> dict[str, Any]:
     res_2, s_2 = _design(two, m, ctx)
     for k, (model, res, secs) in enumerate(((trk, res_t, s_t), (two, res_2, s_2)), start=1):
         out["stations"].append({"stations": k, "p": model.n_params, "status": res.status, "seconds": secs,
+                                "feasible_fraction": _feasible_fraction(model, ctx),
                                 "log_det": res.evaluation.log_det,
                                 "worst_std_um": 1e6 * _worst_scaled_std(model, res.plan.q),
                                 "per_station": _per_station(model, res.plan.q)})
     return out
 
 
-def _per_station(model: Any, q: Any) -> list[int]:
-    noise = model.noise_model
-    if noise is None or noise.n_stations == 1:
-        return [int(np.asarray(q).shape[0])]
-    s = model.stations_of(q)
-    return [int(np.count_nonzero(s == k)) for k in range(noise.n_stations)]
+def _per_station(model: Any, q: Any) -> list[dict[str, Any]]:
+    from .._stations import station_report
+
+    return station_report(model, q) or []
 
 
 def markdown(d: dict[str, Any], baseline_s: float) -> str:
@@ -124,12 +131,18 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
              "worst std of the scaled parameters (angles times their lever arm).", "",
              md_table(["plan", "status", "D eff (tracker)", "worst std (um)", "s", "feasible"], rows)]
     if d.get("stations"):
-        srows = [[s["stations"], s["p"], s["status"], fmt(s["log_det"], ".2f"), fmt(s["worst_std_um"], ".2f"),
-                  " / ".join(str(n) for n in s["per_station"]), fmt(s["seconds"], ".1f")] for s in d["stations"]]
+        srows = [[s["stations"], s["p"], s["status"], fmt(s["feasible_fraction"], ".3f"),
+                  fmt(s["log_det"], ".2f"), fmt(s["worst_std_um"], ".2f"),
+                  " / ".join(str(r["poses"]) for r in s["per_station"]),
+                  " / ".join(fmt(r["log_det_contribution"], ".2f") for r in s["per_station"]),
+                  fmt(s["seconds"], ".1f")] for s in d["stations"]]
         lines += ["", "One vs two stations (tracker-aware plans; the second station adds its 6 frame "
-                  "parameters, so the log dets are of different parameter sets):", "",
-                  md_table(["stations", "p", "status", "log det", "worst std (um)", "poses per station", "s"],
-                           srows)]
+                  "parameters, so the log dets are of different parameter sets; worst std over the "
+                  "robot's parameters; log det share: what the station's poses add, inf when the others "
+                  "alone do not identify the parameters):", "",
+                  md_table(["stations", "p", "status", "feasible (random poses)", "log det",
+                            "worst std (um)", "poses per station",
+                            "log det share per station", "s"], srows)]
     elif d.get("stations_skipped"):
         lines += ["", f"Two stations skipped: {d['stations_skipped']}"]
     return "\n".join(lines)

@@ -44,7 +44,7 @@ DH and modified DH (``kind = "dh"`` or ``"mdh"``)::
     noise_model = "tracker"
     distance_std_m = [1e-5, 3e-7]
     transverse_std_m = [1.5e-5, 6e-6]
-    tracker_position_m = [2.0, 0.0, 0.5]
+    tracker_position_m = [2.0, 0.0, 0.5]   # or [[x, y, z], ...]: several stations (no cell)
 
     [parameters]
     base = true                      # the 6 base-frame parameters
@@ -179,7 +179,9 @@ def _tracker_positions(cfg: dict[str, Any], meas: dict[str, Any], where: str) ->
         if trk is not None:
             raise RobotFileError(f"{where}: the tracker position is given twice (tracker_position_m in "
                                  "[measurement] and [constraints.tracker]); keep one.")
-        return number_list(meas["tracker_position_m"], "tracker_position_m", where, 3, "x, y, z")[None, :]
+        val = meas["tracker_position_m"]
+        rows = val if isinstance(val, list) and val and all(isinstance(v, list) for v in val) else [val]
+        return np.array([number_list(v, "tracker_position_m", where, 3, "x, y, z") for v in rows])
     tables = trk if isinstance(trk, list) else [trk] if isinstance(trk, dict) else []
     if not tables:
         raise RobotFileError(f"{where}: noise_model = \"tracker\" needs the tracker position: "

@@ -359,3 +359,70 @@ def test_station_choice_against_brute_force() -> None:
         ldk = log_det(q[kept], np.array(near)[kept]) if kept else -np.inf
         expected = ld_model - ldk if np.isfinite(ldk) else np.inf
         assert r["log_det_contribution"] == pytest.approx(expected, abs=1e-5)
+
+
+def _two_station_cell_cfg():
+    cfg = _cfg("ur5-cell", markers_m=[[0.08, 0.0, 0.06]])
+    first = cfg["constraints"].pop("tracker")
+    cfg["constraints"]["tracker"] = [first, dict(first, position_m=[0.6, 2.2, 0.4])]
+    return cfg
+
+
+def test_cell_checks_each_pose_from_its_nearest_station() -> None:
+    from dataclasses import replace
+
+    cfg = _two_station_cell_cfg()
+    model = robot_from_dict(cfg, Path(example_path("ur5-cell")).parent, "two")
+    cell = model.cell
+    assert len(cell.stations) == 1
+    np.testing.assert_array_equal(model.noise_model.stations, [cell.tracker.position, cell.stations[0].position])
+    q = model.random_poses(300, np.random.default_rng(9))
+    one = [replace(cell, stations=()), replace(cell, tracker=cell.stations[0], stations=())]
+    near = model.full.noise_model.assign(model.measure(q).reshape(-1, 1, 3))
+    expected = np.where(near == 0, one[0].feasible(model, q), one[1].feasible(model, q))
+    got = cell.feasible(model, q)
+    np.testing.assert_array_equal(got, expected)
+    assert got.sum() > one[0].feasible(model, q).sum()   # the second station sees poses the first cannot
+
+
+ARM3_TOML = """[robot]
+name = "arm3s"
+kind = "dh"
+a_m = [0.0, 0.4, 0.3]
+alpha_deg = [90, 0, 0]
+d_m = [0.3, 0.0, 0.0]
+[measurement]
+markers_m = [[0.05, 0.0, 0.03]]
+noise_model = "tracker"
+distance_std_m = [1e-5, 3e-7]
+transverse_std_m = [1.5e-5, 6e-6]
+tracker_position_m = [[1.0, 0.3, 0.6], [-0.6, 0.9, 0.4]]
+"""
+
+
+def test_cli_evaluate_prints_the_stations(tmp_path, capsys, monkeypatch) -> None:
+    import json
+
+    import optdesign._certified_bounds as cb
+
+    monkeypatch.setattr(cb, "certified_bounds", lambda *a, **k: None)  # the bound is not under test
+    from optdesign._stations import station_report
+    from optdesign.cli import main
+
+    robot = tmp_path / "arm3s.toml"
+    robot.write_text(ARM3_TOML)
+    model = optdesign.load_robot(robot)
+    assert model.noise_model.n_stations == 2 and "station2_drz" in model.param_names
+    q = model.random_poses(16, np.random.default_rng(7))
+    optdesign.Plan(q, model.joint_names).to_csv(tmp_path / "plan.csv")
+    assert main(["evaluate", str(robot), "--plan", str(tmp_path / "plan.csv"), "--json"]) == 0
+    d = json.loads(capsys.readouterr()[0])
+    rep = station_report(model, q)
+    assert [r["poses"] for r in d["stations"]] == [r["poses"] for r in rep]
+    assert sum(r["poses"] for r in rep) == 16 and min(r["poses"] for r in rep) > 0
+    for got, want in zip(d["stations"], rep):
+        if np.isfinite(want["log_det_contribution"]):
+            assert got["log_det_contribution"] == pytest.approx(want["log_det_contribution"], rel=1e-9)
+    assert main(["evaluate", str(robot), "--plan", str(tmp_path / "plan.csv")]) == 0
+    out = capsys.readouterr()[0]
+    assert "tracker stations" in out and "-0.6, 0.9, 0.4" in out
