@@ -281,6 +281,7 @@ def position_error_rms(model: KinematicModel, cov: NDArray[np.float64],
     """
     rows, markers = position_rows(model)
     J = model.jacobian(np.atleast_2d(q))[:, rows, :]
+    J[:, :, model.nuisance_mask] = 0.0  # the robot's error, not the tracker station's frame
     return np.sqrt(np.einsum("kri,ij,krj->k", J, np.asarray(cov, dtype=float), J) / markers)
 
 

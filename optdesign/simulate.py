@@ -255,7 +255,8 @@ def _run_chunk(model: KinematicModel, q: NDArray[np.float64], dev_std: NDArray[n
         y = model.measure(q, true) + (z * noise if W is None else np.linalg.solve(W, z[..., None])[..., 0])
         est, nfev, ok = identify(model, q, y)
         errors[k] = est - true
-        d = model.measure(workspace_q, est) - model.measure(workspace_q, true)
+        robot = ~model.nuisance_mask  # the robot's position error: station frames left out
+        d = model.measure(workspace_q, est * robot) - model.measure(workspace_q, true * robot)
         sq += np.einsum("wr,wr->w", d, d)
         worst_nfev = max(worst_nfev, nfev)
         bad += not ok

@@ -53,6 +53,7 @@ def task_weight(model: KinematicModel, task_q: Any = None, *, seed: int = 0,
         raise InvalidInputError(f"Robot {model.name!r} measures no position, so the task-pose "
                                 f"criterion I (a position error) is not defined for it.")
     J = model.jacobian(q)[:, rows, :]
+    J[:, :, model.nuisance_mask] = 0.0  # the robot's error, not the tracker station's frame
     flat = J.reshape(-1, J.shape[2])
     return flat.T @ flat / (q.shape[0] * markers)
 

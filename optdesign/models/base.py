@@ -199,6 +199,16 @@ class KinematicModel(ABC):
         or None: every row has its constant ``noise_std``."""
         return getattr(self, "noise", None)
 
+    @property
+    def nuisance_mask(self) -> NDArray[np.bool_]:
+        """True for the parameters of the measuring set-up rather than the robot (the frames of
+        tracker stations after the first, ``station<k>_d...``): a position error of the robot
+        after calibration leaves them out."""
+        import re
+
+        return np.array([re.fullmatch(r"station\d+_dr?[xyz]", n) is not None for n in self.param_names],
+                        dtype=bool)
+
     def _position_count(self) -> int:
         """Measured position rows (the first ones; orientation rows ``rx, ry, rz`` follow)."""
         return sum(1 for n in self.meas_names if n not in ("rx", "ry", "rz"))

@@ -426,3 +426,29 @@ def test_cli_evaluate_prints_the_stations(tmp_path, capsys, monkeypatch) -> None
     assert main(["evaluate", str(robot), "--plan", str(tmp_path / "plan.csv")]) == 0
     out = capsys.readouterr()[0]
     assert "tracker stations" in out and "-0.6, 0.9, 0.4" in out
+
+
+def test_position_error_leaves_the_station_frames_out() -> None:
+    # rho(q) is the robot's error after calibration: sqrt(J_r C_rr J_r^T) over the robot's
+    # parameters only, whichever station would see q; the task criterion I likewise.
+    from optdesign.evaluation import position_error_rms
+    from optdesign.task import task_criterion
+
+    model = _arm3_two()
+    from optdesign.models.identifiability import identifiable_model
+    ident = identifiable_model(model)
+    q = ident.random_poses(16, np.random.default_rng(7))
+    cov = optdesign.evaluate(ident, q, bounds=None).covariance
+    robot = np.array([not n.startswith("station") for n in ident.param_names])
+    assert robot.sum() == ident.n_params - 6
+    wq = ident.random_poses(50, np.random.default_rng(8))
+    h = 1e-6
+    J = np.empty((50, 3, ident.n_params))
+    for i in range(ident.n_params):
+        e = np.zeros(ident.n_params)
+        e[i] = h
+        J[:, :, i] = (ident.measure(wq, e * robot) - ident.measure(wq, -e * robot)) / (2 * h)
+    rho = np.sqrt(np.einsum("kri,ij,krj->k", J, cov, J))
+    np.testing.assert_allclose(position_error_rms(ident, cov, wq), rho, rtol=1e-6)
+    W = task_criterion(ident, wq).W
+    np.testing.assert_allclose(W, np.einsum("kri,krj->ij", J, J) / 50, rtol=1e-6, atol=1e-9)
