@@ -94,6 +94,11 @@ def draw_cell(ax: Any, cell: Any, pts: NDArray[np.float64]) -> list[NDArray[np.f
         ax.plot(*t[:, None], "*", color="black", ms=12, label="tracker")
         ax.text(*t, "  tracker", fontsize=8)
         drawn.append(t[None, :])
+    for k, st in enumerate(getattr(cell, "stations", ()) or (), start=2):  # further tracker stations
+        t = np.asarray(st.position, dtype=float).reshape(3)
+        ax.plot(*t[:, None], "*", color="black", ms=12)
+        ax.text(*t, f"  station {k}", fontsize=8)
+        drawn.append(t[None, :])
     return drawn
 
 

@@ -452,3 +452,16 @@ def test_position_error_leaves_the_station_frames_out() -> None:
     np.testing.assert_allclose(position_error_rms(ident, cov, wq), rho, rtol=1e-6)
     W = task_criterion(ident, wq).W
     np.testing.assert_allclose(W, np.einsum("kri,krj->ij", J, J) / 50, rtol=1e-6, atol=1e-9)
+
+
+def test_poses_picture_draws_every_station(tmp_path) -> None:
+    from optdesign.plot import plot_poses
+
+    model = robot_from_dict(_two_station_cell_cfg(), Path(example_path("ur5-cell")).parent, "two")
+    q = model.cell.sample_feasible(model, 16, np.random.default_rng(1))
+    pic = plot_poses(model, optdesign.Plan(q, model.joint_names), tmp_path / "two.png")
+    ax = pic.figure.axes[0]
+    stars = [np.ravel(ln.get_data_3d()) for ln in ax.lines if ln.get_marker() == "*"]
+    for t in (model.cell.tracker.position, model.cell.stations[0].position):
+        assert any(np.allclose(s, t) for s in stars)
+    assert "  station 2" in [t.get_text() for t in ax.texts]
