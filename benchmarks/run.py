@@ -1,9 +1,11 @@
 """Entry point of the benchmark suite: ``python benchmarks/run.py [--quick] [--only NAME] [--out DIR]``.
 
-Without ``--out`` this refreshes the committed ``benchmarks/REPORT.md`` and ``benchmarks/results/``
-of this checkout (``optdesign bench`` never does: it writes a new folder). The suite's code is the package module :mod:`optdesign.bench` (so that
-``optdesign bench`` runs the same code); this script only makes the checkout's
-package importable without installing it.
+The same run and the same defaults as ``optdesign bench``: without ``--out`` a new folder
+``optdesign-bench-YYYYmmdd-HHMMSS`` in the current directory. The committed
+``benchmarks/REPORT.md`` and ``benchmarks/results/`` are refreshed only by naming this folder:
+``python benchmarks/run.py --only NAME --out benchmarks``. The suite's code is the package
+module :mod:`optdesign.bench`; this script only makes the checkout's package importable
+without installing it.
 """
 
 import os
@@ -21,4 +23,4 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from optdesign.bench import main  # noqa: E402
 
 if __name__ == "__main__":
-    raise SystemExit(main(default_out=Path(__file__).resolve().parent))
+    raise SystemExit(main())

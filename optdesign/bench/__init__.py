@@ -10,17 +10,22 @@ Sections (each a module with ``NAME``, ``TITLE``, ``run(ctx) -> dict`` and
 * ``spatial`` - spatial arms (ur5, puma560) when shipped
 * ``peers``   - FIGAROH's selection (optional extra) and a plain greedy vs optdesign
 * ``ordering`` - the measuring run: designed order vs ordered vs nearest neighbour + 2-opt
-* ``speed``   - issue 14: auto and select against independent references (benchmarks/references/)
+* ``speed``   - auto and select against independent references (benchmarks/references/)
+* ``cells``   - measuring cells: feasible plans, efficiency against the feasible-set bound
+* ``sequential`` - augmenting measured poses, priors, fewest poses for a target, task accuracy
 
 Each section writes ``results/NAME.json``; ``REPORT.md`` is regenerated from every
 JSON file present, so ``--only NAME`` refreshes one section and keeps the rest.
 Every time is also reported as a multiple of one ``evaluate`` call measured in
 the same process (the baseline).
 
-Where the output goes: ``optdesign bench`` writes into ``--out DIR``, by default a new folder
-``optdesign-bench-YYYYmmdd-HHMMSS`` in the current directory; only ``python benchmarks/run.py``
-in a source checkout writes (by default) over the committed ``benchmarks/REPORT.md`` and
-``benchmarks/results/``. A user running the installed command never overwrites them.
+Where the output goes: ``optdesign bench`` and ``python benchmarks/run.py`` write into ``--out
+DIR``, by default a new folder ``optdesign-bench-YYYYmmdd-HHMMSS`` in the current directory;
+the committed ``benchmarks/REPORT.md`` and ``benchmarks/results/`` of a checkout are rewritten
+only when ``--out`` names that folder.
+
+A section that raises is named in one line (stderr and the report's "Failed sections") and
+the others still run; the run then exits 1.
 """
 
 from __future__ import annotations
@@ -111,7 +116,11 @@ def run_suite(quick: bool = False, only: Sequence[str] | None = None, out_dir: P
     # times small matrices, where BLAS threads only add synchronisation and erratic timings.
     with single_blas_thread():
         done = _run_sections(ctx, names)
-    write_report(out)
+    failed = failures(done)
+    write_report(out, failed=failed)     # adds the sections whose report writer failed
+    for name, msg in failed.items():
+        if name in done:
+            done[name]["error"] = msg
     return done
 
 
@@ -130,11 +139,15 @@ def clear_memory_caches() -> None:
 
 
 @contextlib.contextmanager
-def fresh_caches() -> Iterator[None]:
+def fresh_caches(stop_background: bool = False) -> Iterator[None]:
     """A new, empty on-disk cache (:mod:`optdesign.formats.cache`) in a temporary folder and
     nothing in memory: what runs inside starts as a first run on this machine, whatever earlier
     runs or sections stored (bounds, compiled kernels), and the user's cache is untouched.
-    Kernels a run starts compiling serve the runs after it inside the block."""
+    Kernels a run starts compiling serve the runs after it inside the block.
+
+    At the end the background work the block started (kernel builds, tight bounds) is waited
+    for, or with ``stop_background`` (a quick run, which reads neither) stopped.
+    """
     import tempfile
 
     from ..formats.cache import CACHE_ENV
@@ -150,6 +163,8 @@ def fresh_caches() -> Iterator[None]:
         try:
             yield
         finally:
+            if stop_background:
+                stop_background_work()
             compiled.wait()           # no build may write into the folder once it is gone
             relax_cache.wait()
             clear_memory_caches()
@@ -159,18 +174,56 @@ def fresh_caches() -> Iterator[None]:
                 os.environ[CACHE_ENV] = old
 
 
+def stop_background_work() -> None:
+    """Stop the kernel builds and background bounds this process started and that still run.
+
+    Each runs in a process group of its own (``formats.cache.BACKGROUND``: a shell and its
+    compiler, or a Python process), so the group is signalled: nothing of it is left writing.
+    """
+    import signal
+
+    from ..solvers import relax_cache
+    from ..solvers.nlp import compiled
+
+    for proc in [*compiled._BUILDS.values(), *relax_cache._BUILDS.values()]:
+        if proc.poll() is not None:
+            continue
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+        except (OSError, AttributeError):  # no process groups here: the process itself
+            proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except Exception:  # noqa: BLE001 - the final wait of fresh_caches covers it
+            pass
+
+
 def _run_sections(ctx: Context, names: list[str]) -> dict[str, dict]:
-    """The baseline, then each section: its JSON written as soon as it is done."""
+    """The baseline, then each section: its JSON written as soon as it is done.
+
+    A section that raises is named in one line and the others still run: its entry in the
+    returned dict is ``{"error": "..."}`` and no JSON is written for it (a result stored
+    earlier in the folder is left as it was).
+    """
     ctx.baseline_s = measure_baseline()
     ctx.log(f"baseline: one evaluate call of paper-6dof (12 poses) = {ctx.baseline_s * 1e6:.1f} us")
-    done = {}
+    done: dict[str, dict] = {}
     for name in names:
         mod = _module(name)
         ctx.log(f"[{name}] {mod.TITLE}")
-        t0 = time.perf_counter()
-        with fresh_caches():  # every section starts cold: its figures do not depend on the others
-            data = mod.run(ctx)
+        t0, c0 = time.perf_counter(), _cpu_time()
+        try:
+            # Every section starts cold: its figures do not depend on the others. A quick run does
+            # not wait for the background work its runs start (-O2 kernels, tight bounds).
+            with fresh_caches(stop_background=ctx.quick):
+                data = mod.run(ctx)
+        except Exception as e:  # noqa: BLE001 - one failing section never loses the others
+            msg = f"{type(e).__name__}: {e}".splitlines()[0]
+            ctx.log(f"[{name}] FAILED after {time.perf_counter() - t0:.1f} s: {msg}")
+            done[name] = {"error": msg}
+            continue
         data["elapsed_s"] = time.perf_counter() - t0
+        data["cpu_s"] = _cpu_time() - c0
         data["quick"] = ctx.quick
         data["baseline_s"] = ctx.baseline_s
         data["seed"] = ctx.seed
@@ -180,13 +233,30 @@ def _run_sections(ctx: Context, names: list[str]) -> dict[str, dict]:
         data["cpus"] = os.cpu_count()
         data["blas_threads"] = os.environ.get("OPENBLAS_NUM_THREADS", "1 (threadpoolctl)")
         atomic_write(ctx.results_dir / f"{name}.json", json.dumps(jsonable(data), indent=1) + "\n")
-        ctx.log(f"[{name}] done in {data['elapsed_s']:.1f} s")
+        ctx.log(f"[{name}] done in {data['elapsed_s']:.1f} s ({data['cpu_s']:.1f} s CPU)")
         done[name] = data
     return done
 
 
-def write_report(out_dir: Path) -> Path:
-    """REPORT.md from every ``results/*.json`` present."""
+def _cpu_time() -> float:
+    """CPU seconds of this process and of its finished children (the forked bound processes,
+    compilers): on a shared machine the wall time says little, the CPU time what the run cost."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def failures(done: dict[str, dict]) -> dict[str, str]:
+    """The sections of a :func:`run_suite` result that failed, with their one-line error."""
+    return {name: d["error"] for name, d in done.items() if "error" in d}
+
+
+def write_report(out_dir: Path, failed: dict[str, str] | None = None) -> Path:
+    """REPORT.md from every ``results/*.json`` present.
+
+    ``failed`` (section -> one-line error) names the sections that failed in this run; a
+    section whose report writer raises is reported as such, added to ``failed`` (when given),
+    and the others are still written.
+    """
     import optdesign
 
     parts = ["# optdesign benchmark report", "",
@@ -199,20 +269,39 @@ def write_report(out_dir: Path) -> Path:
         path = out_dir / "results" / f"{name}.json"
         if path.is_file():
             loaded[name] = json.loads(path.read_text())
-    summary = _summary(loaded)
+    failed = {} if failed is None else failed
+    try:
+        summary = _summary(loaded)
+    except Exception as e:  # noqa: BLE001 - a bad stored result loses the summary, not the report
+        summary = [f"- (summary not available: {type(e).__name__}: {e})"]
     if summary:
         parts += ["", "## Summary", ""] + summary
+    body = []
     for name, d in loaded.items():
         mod = _module(name)
-        parts += ["", f"## {mod.TITLE}", "",
+        try:
+            text = mod.markdown(d, d["baseline_s"])
+        except Exception as e:  # noqa: BLE001 - one section's writer never loses the others
+            failed.setdefault(name, f"report writer: {type(e).__name__}: {e}".splitlines()[0])
+            text = f"**The report writer of this section failed** on its stored result: {failed[name]}"
+        cpu = f" ({d['cpu_s']:.1f} s CPU)" if d.get("cpu_s") is not None else ""
+        body += ["", f"## {mod.TITLE}", "",
                   f"_{'quick' if d.get('quick') else 'full'} run, {d.get('generated', '?')}, "
-                  f"{d.get('elapsed_s', 0):.1f} s; baseline one evaluate call = "
+                  f"{d.get('elapsed_s', 0):.1f} s{cpu}; baseline one evaluate call = "
                   f"{d['baseline_s'] * 1e6:.1f} us; seed {d.get('seed', 0)}; load average "
                   f"{d.get('load_avg_1min') or float('nan'):.1f} on {d.get('cpus', '?')} CPUs; BLAS threads "
-                  f"{d.get('blas_threads', '?')}._", "",
-                  mod.markdown(d, d["baseline_s"])]
+                  f"{d.get('blas_threads', '?')}._", "", text]
+    if failed:
+        parts += ["", "## Failed sections", ""] + [f"- `{n}`: {msg}" for n, msg in failed.items()]
+    parts += body
     report = out_dir / "REPORT.md"
     atomic_write(report, "\n".join(parts) + "\n")
+    home = checkout_dir()
+    if home is not None and Path(out_dir).resolve() == home.resolve():
+        # The committed results changed: the README's table of figures follows them.
+        from .published import load_results, update_readme
+
+        update_readme(home.parent / "README.md", load_results(home))
     return report
 
 
@@ -252,33 +341,41 @@ def _summary(r: dict[str, dict]) -> list[str]:
     return out
 
 
-def add_arguments(p: argparse.ArgumentParser, default_out: Path | None = None) -> None:
-    where = (f"this checkout's {default_out} (refreshes the committed report)" if default_out is not None
-             else "a new optdesign-bench-YYYYmmdd-HHMMSS in the current directory")
-    p.add_argument("--quick", action="store_true", help="reduced draws and cases (under two minutes)")
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quick", action="store_true",
+                   help="smaller sizes, one repetition, spatial sections on one robot (about a minute)")
     p.add_argument("--only", action="append", metavar="NAME", choices=SECTIONS,
                    help=f"run only this section (repeatable): {', '.join(SECTIONS)}")
     p.add_argument("--out", metavar="DIR",
-                   help=f"output folder (default: {where})")
+                   help="output folder (default: a new optdesign-bench-YYYYmmdd-HHMMSS in the current "
+                        "directory; in a source checkout, --out benchmarks refreshes the committed report)")
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
 
 
-def main(argv: Sequence[str] | None = None, default_out: Path | None = None) -> int:
-    """``benchmarks/run.py``: as ``optdesign bench``, but ``default_out`` is the checkout's folder.
+def main(argv: Sequence[str] | None = None) -> int:
+    """``benchmarks/run.py``: the same run as ``optdesign bench``, the same defaults.
 
-    Only this entry point, called by the checkout's script with its own ``benchmarks/``
-    folder, refreshes the committed report when no ``--out`` is given.
+    Without ``--out`` a new folder in the current directory; the committed report of a
+    checkout is refreshed only when ``--out`` names its ``benchmarks/`` folder.
     """
     from ..errors import InvalidInputError
 
     p = argparse.ArgumentParser(prog="benchmarks/run.py", description="optdesign benchmark suite")
-    add_arguments(p, default_out)
+    add_arguments(p)
     args = p.parse_args(argv)
     try:
-        out = resolve_out_dir(args.out if args.out is not None else default_out)
-        run_suite(quick=args.quick, only=args.only, out_dir=out, seed=args.seed)
+        out = resolve_out_dir(args.out)
+        done = run_suite(quick=args.quick, only=args.only, out_dir=out, seed=args.seed)
     except InvalidInputError as e:
         sys.stderr.write(f"error: {e}\n")
         return 2
     sys.stderr.write(f"report: {out / 'REPORT.md'}\n")
-    return 0
+    return report_failures(done)
+
+
+def report_failures(done: dict[str, dict]) -> int:
+    """One stderr line per failed section; the exit code of a run (1 when any failed, else 0)."""
+    bad = failures(done)
+    for name, msg in bad.items():
+        sys.stderr.write(f"error: benchmark section {name} failed: {msg}\n")
+    return 1 if bad else 0

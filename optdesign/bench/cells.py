@@ -77,17 +77,19 @@ def _case(model: Any, m: int, ctx: Context) -> dict[str, Any]:
         r["a_eff"] = None if r["a_value"] is None else C.A.efficiency(r["a_value"], bounds, p)
     free_model = model.with_setup(cell=None)
     free, free_s = _design(free_model, m, "auto", ctx.seed)
-    v = model.cell.violations(model, free.plan.q)
-    best_ld = max(r["log_det"] for r in rows if r["log_det"] is not None)
+    v = model.cell.violations(model, free.plan.q) if free.plan is not None else None
+    lds = [r["log_det"] for r in rows if r["log_det"] is not None]
+    free_ld = free.evaluation.log_det if free.evaluation is not None else None
     rand = _best_random(model, m, ctx.seed)
     return {"robot": model.name, "m": m, "rows": rows,
             "bound_source": None if bounds is None else bounds.source,
             "bound_log_det": None if bounds is None else bounds.log_det_max,
-            "free_log_det": free.evaluation.log_det, "free_seconds": free_s,
-            "cost_of_feasibility_d": float(np.exp((best_ld - free.evaluation.log_det) / p)),
-            "free_plan_infeasible_poses": int(np.count_nonzero(~v.feasible)),
-            "free_plan_violations": v.counts(),
-            "random_best_d_eff": C.D.efficiency(rand, bounds, p)}
+            "free_log_det": free_ld, "free_seconds": free_s,
+            "cost_of_feasibility_d": (float(np.exp((max(lds) - free_ld) / p)) if lds and free_ld is not None
+                                      else None),
+            "free_plan_infeasible_poses": None if v is None else int(np.count_nonzero(~v.feasible)),
+            "free_plan_violations": {} if v is None else v.counts(),
+            "random_best_d_eff": None if bounds is None else C.D.efficiency(rand, bounds, p)}
 
 
 def _user_candidates(ctx: Context) -> dict[str, Any]:
@@ -105,8 +107,9 @@ def _user_candidates(ctx: Context) -> dict[str, Any]:
     return {"robot": "ur5-cell", "n_candidates": 5000, "m": 20, "seconds": secs,
             "cpu_seconds": cpu, "x_baseline": ctx.ratio(secs), "d_eff": d_eff,
             "bound_source": None if res.bounds is None else res.bounds.source,
-            "status": res.status, "from_candidates": all(tuple(r) in inside for r in np.round(res.plan.q, 12)),
-            "feasible": bool(model.cell.feasible(model, res.plan.q).all())}
+            "status": res.status,
+            "from_candidates": res.plan is not None and all(tuple(r) in inside for r in np.round(res.plan.q, 12)),
+            "feasible": res.plan is not None and bool(model.cell.feasible(model, res.plan.q).all())}
 
 
 def run(ctx: Context) -> dict[str, Any]:
@@ -114,7 +117,7 @@ def run(ctx: Context) -> dict[str, Any]:
 
     sizes = (12,) if ctx.quick else SIZES
     out: dict[str, Any] = {"name": NAME, "sizes": list(sizes), "cases": [], "skipped": []}
-    for name in ROBOTS:
+    for name in ROBOTS[:1] if ctx.quick else ROBOTS:   # a quick run: the capsule cell only
         if name not in list_examples()["robots"]:
             out["skipped"].append(f"{name}: not shipped")
             continue
@@ -136,7 +139,7 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
                          fmt(r["x_baseline"], ".0f"), len(r["repaired"])])
         rows.append([c["robot"], c["m"], "random best of 100", "-", "1.000", fmt(c["random_best_d_eff"], ".4f"),
                      "-", "-", "-", "-"])
-    costs = [[c["robot"], c["m"], fmt(c["cost_of_feasibility_d"], ".4f"), c["free_plan_infeasible_poses"],
+    costs = [[c["robot"], c["m"], fmt(c["cost_of_feasibility_d"], ".4f"), fmt(c["free_plan_infeasible_poses"], "d"),
               ", ".join(f"{k} {n}" for k, n in c["free_plan_violations"].items()) or "-"] for c in d["cases"]]
     u = d["user_candidates"]
     lines += ["", "D plans; efficiencies against the largest relaxation over the feasible poses of the cell "
@@ -148,7 +151,7 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
               "auto optimum of the same robot without the cell; and the violations of that unconstrained plan.",
               "", md_table(["robot", "m", "cost (D eff)", "infeasible poses", "violated constraints"], costs),
               "", f"Choosing {u['m']} of {u['n_candidates']} user candidates on {u['robot']}: "
-              f"{u['seconds']:.2f} s ({fmt(u.get('x_baseline'), '.0f')} x eval), D-eff "
+              f"{fmt(u['seconds'], '.2f')} s ({fmt(u.get('x_baseline'), '.0f')} x eval), D-eff "
               f"{fmt(u.get('d_eff'), '.4f')} against the {u.get('bound_source') or 'certified'} bound, "
               f"status {u['status']}, all from the candidates: {u['from_candidates']}, "
               f"feasible: {u['feasible']}."]

@@ -42,7 +42,7 @@ def run(ctx: Context) -> dict[str, Any]:
     methods = available_suite_methods()
     the_cases = cases()
     if ctx.quick:
-        the_cases = [the_cases[0], the_cases[3], the_cases[5]]
+        the_cases = [the_cases[5]]   # all joints below pi: Rule 2, every method at work
     rows = []
     for case, model in the_cases:
         ranges = np.degrees(np.asarray(model.upper) - np.asarray(model.lower))

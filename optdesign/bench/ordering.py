@@ -61,13 +61,18 @@ def nearest_neighbour_2opt(C: NDArray[np.float64], home: bool, closed: bool) -> 
 
 
 def _plan(model: Any, m: int, quick: bool, seed: int) -> tuple[NDArray[np.float64], str]:
+    """The plan to order: designed by exchange, or random (quick run); in a cell, random poses
+    are drawn among its feasible ones (a plan the cell cannot execute is no baseline)."""
     if not quick:
         from .._design import design
 
         res = design(model, poses=m, method="exchange", seed=seed)
         if res.plan is not None:
             return np.asarray(res.plan.q), "design(exchange)"
-    return model.random_poses(m, np.random.default_rng(seed + m)), "random"
+    rng = np.random.default_rng(seed + m)
+    if model.cell is not None:
+        return model.cell.sample_feasible(model, m, rng), "random feasible"
+    return model.random_poses(m, rng), "random"
 
 
 def _robots() -> list[str]:
@@ -147,13 +152,14 @@ def run(ctx: Context) -> dict[str, Any]:
     return out
 
 
-def _minus(a: float | None, b: float) -> float | None:
-    return None if a is None else a - b
+def _minus(a: float | None, b: float | None) -> float | None:
+    return None if a is None or b is None else a - b
 
 
-def _saved(t: float, designed: float | None) -> float | None:
-    """Percent saved against the designed order; None when that order has no safe run (stored as null)."""
-    if designed is None or not np.isfinite(designed) or designed <= 0:
+def _saved(t: float | None, designed: float | None) -> float | None:
+    """Percent saved against the designed order; None when that order or the ordered one has no
+    safe run (stored as null: an ``infeasible`` row)."""
+    if t is None or designed is None or not np.isfinite(designed) or designed <= 0:
         return None
     return 100 * (1 - t / designed)
 
@@ -165,13 +171,13 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
         rows.append([r["robot"], r["m"], r["plan"], r["status"], fmt(r["designed_s"], ".1f"), fmt(r["ordered_s"], ".1f"),
                      fmt(r["nn2opt_s"], ".1f"), fmt(r["measure_s"], ".0f"),
                      fmt(_saved(r["ordered_s"], r["designed_s"]), ".1f"),
-                     fmt(_saved(r["ordered_s"] - r["measure_s"], _minus(r["designed_s"], r["measure_s"])), ".1f"),
+                     fmt(_saved(_minus(r["ordered_s"], r["measure_s"]), _minus(r["designed_s"], r["measure_s"])), ".1f"),
                      fmt(100 * r["lkh_gap"], ".2f") if "lkh_gap" in r else "-",
                      fmt(r["order_time_s"] * 1e3, ".1f"), fmt(r["order_time_s"] / baseline_s, ".0f"),
                      fmt(r["nn2opt_time_s"] / baseline_s, ".0f"), r["via_moves"]])
     if rows:
         lines += ["", "Total run time in s (moves at the [motion] axis speeds, plus measure_time_s at each "
-                  "pose, from home and back; designed n/a: no safe path was found for a move of the designed order); saved: against the designed order (moving: the move times alone); LKH gap: LKH-3 against the "
+                  "pose, from home and back; n/a: no safe path was found for a move of that order, the row's status says which); saved: against the designed order (moving: the move times alone); LKH gap: LKH-3 against the "
                   "exact optimum on the same matrix (plans of 12 poses); order ms: CPU time of order_plan, safe-move checks included; times as multiples of one evaluate call.",
                   "", md_table(["robot", "m", "plan", "status", "designed s", "ordered s", "NN+2opt s", "measuring s",
                                 "saved %", "moving saved %", "LKH gap %", "order ms", "order x eval", "NN+2opt x eval", "via moves"],

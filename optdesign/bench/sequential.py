@@ -1,4 +1,4 @@
-"""Designs that build on what is known (issue 12): augmentation, priors, targets, the I-criterion."""
+"""Designs that build on what is known: augmentation, priors, targets, the I-criterion."""
 
 from __future__ import annotations
 
@@ -25,25 +25,32 @@ def _logdet(model: Any, *qs: np.ndarray) -> float:
     return float(C.log_det(C.information_matrix(model.weighted_jacobian(np.vstack(qs)))))
 
 
+#: (robot, measured, new) of the augmentation study; a quick run takes the planar arm (its bounds
+#: are closed-form or small relaxations) instead of the IRB 120's 26-parameter relaxations.
+AUGMENT = ("irb120", 10, 8)
+AUGMENT_QUICK = ("paper-6dof", 6, 4)
+
+
 def augmentation(ctx: Context) -> dict[str, Any]:
     """IRB 120, 10 random measured poses + 8: augmented vs ignoring the 10 vs 18 from scratch."""
     import optdesign
 
-    model = optdesign.load_example("irb120")
-    meas = model.random_poses(10, np.random.default_rng(ctx.seed))
-    out: dict[str, Any] = {"robot": "irb120", "measured": 10, "new": 8, "method": "exchange"}
+    robot, n_meas, n_new = AUGMENT_QUICK if ctx.quick else AUGMENT
+    model = optdesign.load_example(robot)
+    meas = model.random_poses(n_meas, np.random.default_rng(ctx.seed))
+    out: dict[str, Any] = {"robot": robot, "measured": n_meas, "new": n_new, "method": "exchange"}
     t0 = time.perf_counter()
-    aug = optdesign.design(model, 8, method="exchange", measured=meas, seed=ctx.seed)
+    aug = optdesign.design(model, n_new, method="exchange", measured=meas, seed=ctx.seed)
     out["augmented_s"] = time.perf_counter() - t0
     out["augmented_log_det"] = _logdet(model, meas, aug.plan.q)
     out["augmented_d_efficiency"] = aug.evaluation.d_efficiency
     out["bound_source"] = aug.bounds.source
-    ign = optdesign.design(model, 8, method="exchange", prior_std=WEAK, seed=ctx.seed)
+    ign = optdesign.design(model, n_new, method="exchange", prior_std=WEAK, seed=ctx.seed)
     out["ignoring_log_det"] = _logdet(model, meas, ign.plan.q)
-    scratch = optdesign.design(model, 18, method="exchange", seed=ctx.seed)
+    scratch = optdesign.design(model, n_meas + n_new, method="exchange", seed=ctx.seed)
     out["scratch18_log_det"] = _logdet(model, scratch.plan.q)
     out["measured_alone_log_det"] = _logdet(model, meas)
-    out["workaround_log_det"] = _workaround(model, meas, 8, ctx.seed)
+    out["workaround_log_det"] = _workaround(model, meas, n_new, ctx.seed)
     return out
 
 
@@ -110,16 +117,18 @@ def target_sweep(ctx: Context) -> list[dict[str, Any]]:
 
 
 def task_error(ctx: Context) -> dict[str, Any]:
-    """UR5, 12 poses: RMS task error of I-, D-, A-optimal and random plans (workspace sample)."""
+    """UR5 (quick: paper-6dof), 12 poses: RMS task error of I-, D-, A-optimal and random plans
+    (workspace sample)."""
     import optdesign
 
     from .. import criteria as C
     from ..task import task_criterion
 
-    model = optdesign.load_example("ur5")
+    robot = "paper-6dof" if ctx.quick else "ur5"   # a quick run: no spatial relaxation per criterion
+    model = optdesign.load_example(robot)
     m = 12
     crit = task_criterion(model)
-    out: dict[str, Any] = {"robot": "ur5", "m": m, "task": "500 random poses (seed 0)"}
+    out: dict[str, Any] = {"robot": robot, "m": m, "task": "500 random poses (seed 0)"}
 
     def rms(q: np.ndarray) -> float:
         M = C.information_matrix(model.weighted_jacobian(q))
@@ -149,15 +158,16 @@ def run(ctx: Context) -> dict[str, Any]:
 
 def markdown(d: dict[str, Any], baseline_s: float) -> str:
     a = d["augmentation"]
-    lines = [f"IRB 120, {a['measured']} random measured poses + {a['new']} designed "
-             f"({a['method']}); log det of the 18 (bound: {a['bound_source']}):", "",
+    n, k = a["measured"], a["new"]
+    lines = [f"{a.get('robot', 'irb120')}, {n} random measured poses + {k} designed "
+             f"({a['method']}); log det of the {n + k} (bound: {a['bound_source']}):", "",
              md_table(["plan", "log det"], [
-                 ["10 measured alone", fmt(a["measured_alone_log_det"], ".2f")],
-                 ["10 + 8 designed ignoring the 10", fmt(a["ignoring_log_det"], ".2f")],
-                 ["10 + 8 by hand (Cholesky factor of the 10 on each of 2000 candidates, "
+                 [f"{n} measured alone", fmt(a["measured_alone_log_det"], ".2f")],
+                 [f"{n} + {k} designed ignoring the {n}", fmt(a["ignoring_log_det"], ".2f")],
+                 [f"{n} + {k} by hand (Cholesky factor of the {n} on each of 2000 candidates, "
                   "select)", fmt(a.get("workaround_log_det"), ".2f")],
-                 ["10 + 8 augmented", fmt(a["augmented_log_det"], ".2f")],
-                 ["18 designed from scratch", fmt(a["scratch18_log_det"], ".2f")]]),
+                 [f"{n} + {k} augmented", fmt(a["augmented_log_det"], ".2f")],
+                 [f"{n + k} designed from scratch", fmt(a["scratch18_log_det"], ".2f")]]),
              "", f"Augmented D-efficiency against the augmentation bound: "
              f"{fmt(a['augmented_d_efficiency'], '.4f')}.", "",
              "paper-6dof with tolerances 0.5 mm / 0.1 deg: worst posterior std of the Bayesian "

@@ -10,7 +10,7 @@ from .common import (Context, available_suite_methods, best_of, fmt, label, md_t
                      score_results, times_baseline)
 
 NAME = "spatial"
-TITLE = "Spatial arms: efficiency and time for 12, 20, 30 poses"
+TITLE = "Spatial arms: efficiency and time of auto and relax against random plans"
 ROBOTS = ("ur5", "puma560")
 
 
@@ -21,7 +21,7 @@ def run(ctx: Context) -> dict[str, Any]:
     have = list_examples()["robots"]
     methods = [m for m in ("auto", "relax") if m in available_suite_methods()]
     out: dict[str, Any] = {"name": NAME, "draws": draws, "methods_run": methods, "robots": [], "skipped": []}
-    for name in ROBOTS:
+    for name in ROBOTS[:1] if ctx.quick else ROBOTS:   # a quick run: the bound and kernels of one arm
         if name not in have:
             out["skipped"].append(f"{name}: no shipped example of that name in this build")
             continue

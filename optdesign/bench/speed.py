@@ -1,4 +1,4 @@
-"""Issue 14's table: auto's quality and time, and its certified bounds, against independent references.
+"""auto's quality and time, and its certified bounds, against independent references.
 
 The references are not this package's solvers: ``benchmarks/references/make_references.py``
 (a separate multistart for the best plan known, a separate approximate-design solver for the
@@ -22,12 +22,12 @@ from ..models import PlanarModel
 from .common import Context, fmt, md_table, run_method
 
 NAME = "speed"
-TITLE = "Speed and tight certificates (issue 14) against independent references"
+TITLE = "Speed of auto and select, and how tight their certificates are, against independent references"
 
 #: (row, robot, criterion, poses, options, target) of the auto runs; "quick" marks the quick subset.
 AUTO_ROWS: tuple[tuple[str, str, str, int, dict[str, Any], str, bool], ...] = (
     ("paper tight, auto D", "paper-tight", "D", 12, {}, ">= 0.9999 of best known, default budget", True),
-    ("paper tight, auto A", "paper-tight", "A", 12, {}, ">= 0.9999 of best known, default budget", True),
+    ("paper tight, auto A", "paper-tight", "A", 12, {}, ">= 0.9999 of best known, default budget", False),
     ("paper tight, auto D, effort=3", "paper-tight", "D", 12, {"effort": 3},
      "more effort buys quality while not optimal", False),
     ("ur5, auto D, effort=3", "ur5", "D", 12, {"effort": 3}, "more effort buys quality", False),
@@ -38,7 +38,7 @@ AUTO_ROWS: tuple[tuple[str, str, str, int, dict[str, Any], str, bool], ...] = (
     ("ur5, auto D", "ur5", "D", 12, {}, ">= 0.998 of best known, < 1 s", True),
     ("ur5, auto D", "ur5", "D", 20, {}, "< 1 s", False),
     ("ur5, auto D", "ur5", "D", 30, {}, "< 1 s", False),
-    ("puma560, auto D", "puma560", "D", 12, {}, ">= 0.998 of best known, < 1 s", True),
+    ("puma560, auto D", "puma560", "D", 12, {}, ">= 0.998 of best known, < 1 s", False),
     ("puma560, auto D", "puma560", "D", 20, {}, "< 1 s", False),
     ("puma560, auto D", "puma560", "D", 30, {}, "< 1 s", False),
     ("ur5, auto A", "ur5", "A", 20, {}, "< 2 s", False),
@@ -130,8 +130,9 @@ def _auto_row(ctx: Context, row: tuple) -> dict[str, Any]:
     model = load_model(robot)
     with fresh_caches():
         first = _timed(ctx, model, row)
-        compiled.wait()
-        relax_cache.wait()            # the tight bound the first run computes in the background
+        if not ctx.quick:             # a quick run's later run reads what is ready, nothing more
+            compiled.wait()
+            relax_cache.wait()        # the tight bound the first run computes in the background
         later = []
         for _ in range(1 if ctx.quick else LATER_RUNS):   # repeatable: the median, as the baseline
             clear_memory_caches()
@@ -180,7 +181,7 @@ def _select_rows(ctx: Context) -> dict[str, Any]:
     arm = "ur10" if "ur10" in list_examples()["robots"] else "ur5"
     model = load_example(arm)
     blocks = model.weighted_jacobian(model.random_poses(SELECT_N, np.random.default_rng(ctx.seed + 99)))
-    ks = (12, 21, 30) if ctx.quick else tuple(range(12, 31, 3))
+    ks = (12, 30) if ctx.quick else tuple(range(12, 31, 3))
     rows = []
     for k in ks:
         t0, c0 = time.perf_counter(), time.process_time()
@@ -220,7 +221,9 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
                  "bound, starts compiling its kernels, which it uses once ready, and starts the tight "
                  "bound in the background). Later run: any call after it, at any pose count (a new "
                  "process: the bounds and the compiled kernels read from the disk cache), the median "
-                 f"time of {LATER_RUNS}; the bound column is the later run's. Times in s and as "
+                 + (f"time of {LATER_RUNS}" if not d.get("quick") else "one run (quick run: it does not wait "
+                    "for the background kernels and tight bound, so it may run without them)")
+                 + "; the bound column is the later run's. Times in s and as "
                  "multiples of the baseline; same plan: whether every run returned the same poses.")
     lines.append("")
     lines.append(md_table(["case", "poses", "status", "of best known", "first run (s)", "first (x baseline)",

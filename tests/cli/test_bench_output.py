@@ -64,15 +64,17 @@ def test_cli_bench_default_writes_a_new_folder_in_the_current_directory(tmp_path
     assert out.resolve() != CHECKOUT_BENCHMARKS.resolve()
 
 
-def test_only_the_checkout_script_defaults_to_the_committed_folder(tmp_path, monkeypatch, capsys):
+def test_the_checkout_script_never_writes_over_the_committed_report_by_default(tmp_path, monkeypatch, capsys):
+    """``python benchmarks/run.py`` has the defaults of ``optdesign bench``: a new folder in the
+    current directory; the committed folder only when ``--out`` names it."""
     seen = _record_run_suite(monkeypatch)
     monkeypatch.chdir(tmp_path)
-    assert bench.main(["--quick"], default_out=tmp_path / "benchmarks") == 0
+    assert bench.main(["--quick"]) == 0
+    assert seen["out_dir"].parent == tmp_path and seen["out_dir"].name.startswith("optdesign-bench-")
+    assert bench.main(["--quick", "--out", str(tmp_path / "benchmarks")]) == 0
     assert seen["out_dir"] == tmp_path / "benchmarks"
-    assert bench.main(["--quick"]) == 0  # the package's main without the script's folder: a new one
-    assert seen["out_dir"].name.startswith("optdesign-bench-")
     run_py = (CHECKOUT_BENCHMARKS / "run.py").read_text()
-    assert "main(default_out=Path(__file__).resolve().parent)" in run_py
+    assert "raise SystemExit(main())" in run_py and "default_out" not in run_py
 
 
 def _fake_clock(durations):
