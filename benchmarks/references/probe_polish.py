@@ -1,7 +1,7 @@
 """One NLP polish from the same starts under different IPOPT settings (CPU time, iterations, value).
 
 Run: ``taskset -c 1 python benchmarks/references/probe_polish.py``; prints a table for
-docs/profile-auto.md. Compares today's polish (exact Hessian, tol 1e-10) with looser tolerances,
+benchmarks/notes/2026-12-19-profile-auto.md. Compares today's polish (exact Hessian, tol 1e-10) with looser tolerances,
 IPOPT's limited-memory Hessian, and scipy's L-BFGS-B on the same criterion (refcore).
 """
 

@@ -64,7 +64,27 @@ def run(ctx: Context) -> dict[str, Any]:
         if sel.get("status") == "ok":
             row["select"]["d_eff"] = float(np.exp((sel["log_det"] - ub) / p))
         out["candidates"].append(row)
+    out["pattern"] = [_pattern_timing(model, 5 if ctx.quick else 25)
+                      for model in (base, planar_robot(12))]
     return out
+
+
+def _pattern_timing(model: PlanarModel, repeats: int) -> dict[str, Any]:
+    """Median time of ``pattern_plan`` (the default pose count) over ``repeats`` calls after one
+    warm-up, and the mean CPU time per call."""
+    from ..patterns import pattern_plan
+
+    res = pattern_plan(model)
+    ts = []
+    c0 = time.process_time()
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        pattern_plan(model)
+        ts.append(time.perf_counter() - t0)
+    cpu = (time.process_time() - c0) / repeats   # on a shared machine the wall median is not the cost
+    return {"robot": model.name, "n": model.n_joints,
+            "poses": None if res.plan is None else int(np.asarray(res.plan.q).shape[0]),
+            "status": res.status, "time_s": float(np.median(ts)), "cpu_s": cpu, "repeats": repeats}
 
 
 def markdown(d: dict[str, Any], baseline_s: float) -> str:
@@ -96,4 +116,14 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
         rows.append([e["N"], f"{e['greedy']['d_eff']:.4f}", f"{e['greedy']['time_s'] * 1e3:.1f}",
                      times_baseline(e['greedy']['time_s'], baseline_s), f"{e['bound_time_s'] * 1e3:.0f}", srow])
     lines.append(md_table(["N", "greedy D-eff", "greedy ms", "x evaluate", "bound ms", "optdesign.select"], rows))
+    if d.get("pattern"):
+        lines += ["", "**`pattern_plan`** (median of repeated calls after a warm-up):", "",
+                  md_table(["robot", "links", "poses", "status", "time ms", "CPU ms", "x evaluate"],
+                           [[x["robot"], x["n"], x["poses"], x["status"], fmt(x["time_s"] * 1e3, ".2f"),
+                             fmt(x.get("cpu_s", float("nan")) * 1e3, ".2f"), times_baseline(x["time_s"], baseline_s)]
+                            for x in d["pattern"]])]
+        if d.get("pattern_measured"):
+            m = d["pattern_measured"]
+            lines += ["", f"_pattern_plan measured {m['generated']} (load average {m['load_avg_1min']:.1f}): "
+                      f"{m['note']}._"]
     return "\n".join(lines)

@@ -15,14 +15,19 @@ Independent truths:
 
 from __future__ import annotations
 
+import sys
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from optdesign import load_example
-from parallel_subchains import parallel_runs, parallel_subchain_seeds, planar_subchain
 from optdesign.io import example_path
+
+# The experiment module is not installed: it lives beside the experiment scripts.
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks" / "experiments"))
+from parallel_subchains import parallel_runs, parallel_subchain_seeds, planar_subchain  # noqa: E402
 
 H = 1e-6
 
