@@ -54,6 +54,9 @@ class Plan:
         if not np.all(np.isfinite(q)):
             k, j = np.argwhere(~np.isfinite(q))[0]
             raise PlanError(f"A plan must hold finite numbers; pose {k + 1}, column {j + 1} is {q[k, j]}.")
+        for key in ("robot", "source"):  # printed and compared as names: -1 or nan is no name
+            if not isinstance(getattr(self, key), str):
+                raise PlanError(f"A plan's {key} must be a string; got {getattr(self, key)!r}.")
         if isinstance(self.joint_names, str):
             raise PlanError(f"A plan's joint names must be a list of strings; got {self.joint_names!r}.")
         try:

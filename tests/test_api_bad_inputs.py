@@ -17,6 +17,7 @@ import pytest
 
 import optdesign
 from optdesign.errors import InvalidInputError
+from optdesign.models import PlanarModel
 
 BAD = [None, "nonsense", -1, float("nan")]
 
@@ -79,3 +80,16 @@ def test_bad_argument_is_one_invalid_input_line(name: str, index: int, param: st
             getattr(optdesign, name)(*args, **kwargs)
         except InvalidInputError as e:
             assert str(e) and "\n" not in str(e)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: optdesign.Plan(np.zeros((2, 2)), robot=-1),
+    lambda: optdesign.Plan(np.zeros((2, 2)), robot=float("nan")),
+    lambda: optdesign.Plan(np.zeros((2, 2)), source=3),
+    lambda: PlanarModel([1.0, 1.0], [-1.0, -1.0], [1.0, 1.0], 1e-4, name=float("nan")),
+    lambda: PlanarModel([1.0, 1.0], [-1.0, -1.0], [1.0, 1.0], 1e-4, name=7),
+])
+def test_names_that_are_not_strings_are_one_invalid_input_line(make) -> None:  # noqa: ANN001
+    with pytest.raises(optdesign.InvalidInputError, match="must be a string") as info:
+        make()
+    assert "\n" not in str(info.value)

@@ -73,6 +73,8 @@ class PlanarModel(KinematicModel):
     joint_names: tuple[str, ...] = field(default=())
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise RobotFileError(f"A robot's name must be a string; got {self.name!r}.")
         where = f"robot {self.name!r}"
         try:
             lengths = np.asarray(self.link_lengths, dtype=float)

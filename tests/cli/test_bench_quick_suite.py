@@ -18,6 +18,7 @@ from optdesign.bench import ordering
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.timeout(1800)   # about a minute of CPU; on a shared machine that can be ten of wall time
 def test_quick_suite_runs_every_section_end_to_end(tmp_path: Path) -> None:
     """The whole quick suite in a fresh process, as ``optdesign bench --quick --out DIR``: exit 0,
     every section's JSON and a report with every section and no failure. Its figures are checked
@@ -26,7 +27,7 @@ def test_quick_suite_runs_every_section_end_to_end(tmp_path: Path) -> None:
     out = tmp_path / "bench"
     env = {**os.environ, "OPTDESIGN_CACHE_DIR": str(tmp_path / "cache"), "OPTDESIGN_NO_PROGRESS": "1"}
     proc = subprocess.run([sys.executable, "-m", "optdesign", "bench", "--quick", "--out", str(out)],
-                          capture_output=True, text=True, env=env, timeout=600, check=False)
+                          capture_output=True, text=True, env=env, timeout=1700, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "Traceback" not in proc.stderr and "error:" not in proc.stderr
     report = (out / "REPORT.md").read_text()

@@ -385,3 +385,30 @@ def test_quick_lkh_orders_every_pose(home: bool, closed: bool, monkeypatch: pyte
     monkeypatch.setattr(tsp, "_solve_quick", lambda Mi: None)
     order, cost = lkh(C, home, closed, quick=True)
     assert sorted(order.tolist()) == list(range(40)) and full <= cost <= 1.05 * full
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_order_with_via_poses_is_the_brute_force_optimum(seed: int) -> None:
+    """With unsafe moves, the exact order is the least-time order over every permutation of the
+    safe move times (each move checked and detoured through via poses, all of them resolved
+    here, not lazily): brute force over 6! orders on the same checker's times."""
+    from optdesign.ordering.safe import MoveChecker
+
+    cell = BoxCell([-0.4, -0.4], [0.4, 0.4])
+    model = _arm(cell, home=[-1.0, -1.0])
+    rng = np.random.default_rng(seed)
+    q = []
+    while len(q) < 6:  # poses around the box: many straight moves between them cross it
+        x = rng.uniform([-1.5, -1.5], [1.5, 1.5])
+        if cell.feasible(model, x)[0]:
+            q.append(x)
+    q = np.array(q)
+    res = order_plan(model, q, seed=seed)
+    assert res.status == "optimal"
+    nodes = np.concatenate([model.motion.home[None, :], q])
+    checker = MoveChecker(model, nodes, model.motion, seed=seed)
+    checker.resolve([(i, j) for i in range(7) for j in range(i + 1, 7)])
+    assert np.any(checker.cost > checker.T + 1e-9)  # the case has moves that need detours
+    best = min(route_cost(checker.cost, np.array(p), True, True) for p in itertools.permutations(range(6)))
+    assert res.move_time_s == pytest.approx(best, rel=1e-12)
+    assert route_cost(checker.cost, np.asarray(res.order), True, True) == pytest.approx(best, rel=1e-12)

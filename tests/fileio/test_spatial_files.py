@@ -62,8 +62,14 @@ def test_evaluate_random_plan(name):
     # predicted std against a Monte-Carlo of least-squares identifications with the same noise
     rng = np.random.default_rng(2)
     Jw = m.weighted_jacobian(q).reshape(-1, m.n_params)
-    est = np.linalg.lstsq(Jw, rng.normal(size=(Jw.shape[0], 4000)), rcond=None)[0]
-    assert np.allclose(est.std(axis=1), ev.std, rtol=0.08)
+    runs = 4000
+    est = np.linalg.lstsq(Jw, rng.normal(size=(Jw.shape[0], runs)), rcond=None)[0]
+    # An empirical std of N normal draws is off by 1/sqrt(2N) relative (1.1 % here): every one of
+    # the p ratios within 4 of those (measured worst 1.8 %), their mean within 3 / sqrt(p) of them
+    ratio = est.std(axis=1) / ev.std
+    se = 1 / np.sqrt(2 * runs)
+    assert np.abs(ratio - 1).max() < 4 * se
+    assert abs(ratio.mean() - 1) < 3 * se / np.sqrt(m.n_params)
     with pytest.raises(NotIdentifiableError):
         optdesign.evaluate(m.full, q)
 

@@ -151,6 +151,25 @@ def test_ur5_cell_matches_dense_capsule_sampling():
         assert v.amounts[k, v.names.index("tracker_range")] == pytest.approx(max(0.0, 1.0 - dist, dist - 15.0))
 
 
+
+def test_tracker_range_violations_on_both_sides_of_the_range():
+    """The shipped cell's tracker range (1-15 m) holds every pose, so its check above only sees
+    zeros: here a range cut between the poses' distances, so that some poses are too near and
+    some too far, against the distance computed by hand."""
+    m = load_example("ur5-cell")
+    q = m.random_poses(40, 3)
+    mk = m.measure(q)
+    pos = np.array([1.5, 0.0, 0.2])
+    dist = np.linalg.norm(mk - pos, axis=1)
+    near, far = np.quantile(dist, [0.25, 0.75])
+    cell = _cell(m, {"tracker": {"position_m": pos.tolist(), "range_m": [float(near), float(far)]}})
+    v = cell.violations(m, q)
+    got = v.amounts[:, v.names.index("tracker_range")]
+    want = np.maximum(0.0, np.maximum(near - dist, dist - far))
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    assert np.count_nonzero(dist < near) >= 5 and np.count_nonzero(dist > far) >= 5
+    assert not cell.feasible(m, q[dist > far]).any() and not cell.feasible(m, q[dist < near]).any()
+
 def test_ur5_cell_has_feasible_poses_and_samples_them():
     m = load_example("ur5-cell")
     q = m.cell.sample_feasible(m, 300, np.random.default_rng(0))

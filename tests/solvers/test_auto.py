@@ -157,7 +157,9 @@ def test_auto_always_certifies_the_asked_criterion_on_a_spatial_arm() -> None:
         ev = res.evaluation
         assert res.bounds is not None and "relax" in res.bounds.source
         eff = ev.d_efficiency if crit == "D" else ev.a_efficiency
-        assert eff is not None and 0.5 < eff <= 1.0 + 1e-9
+        # measured 0.9999986 (D) and 0.99925 (A): the mandatory candidate step alone is nearly
+        # optimal on this arm, so a certificate or plan gone wrong shows here
+        assert eff is not None and 0.998 < eff <= 1.0 + 1e-9
         # the bound holds against the plan it certifies
         assert ev.log_det <= res.bounds.log_det_max + 1e-9 and ev.a_value >= res.bounds.a_min * (1 - 1e-9)
 

@@ -44,8 +44,11 @@ from optdesign.models import KinematicModel, PlanarModel
 from optdesign.result import STATUSES, Result
 
 #: Efficiency tolerance of a ``converged`` plan against the known optimum (default for others).
-EFFICIENCY_TOL = {"nlp": 1e-6, "auto": 1e-6}
-DEFAULT_TOL = 2e-2
+#: Every method reaches the known optimum of these small problems to rounding (measured: 1 -
+#: efficiency below 1e-15 for every method, problem, criterion and seeds 0-3), so a method that
+#: falls short by more than a solver tolerance fails, not only one 2 % off.
+EFFICIENCY_TOL: dict[str, float] = {}
+DEFAULT_TOL = 1e-6
 #: A method claiming ``optimal`` must be this close to the truth, whatever the method.
 OPTIMAL_TOL = 1e-6
 

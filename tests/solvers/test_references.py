@@ -126,3 +126,33 @@ def test_speed_section_scores_rows_against_the_references() -> None:
     # A: value ratios (smaller is better); a bound below the approximate optimum is looser
     assert a["of_best_known"] == pytest.approx(0.8, rel=1e-12)
     assert a["bound_looseness"] == pytest.approx(1.9 / 1.8 - 1, rel=1e-12)
+
+
+#: The KW efficiency gap the package's relaxation certificate is stated to reach (README: "relax,
+#: evaluate certify to a stated KW gap (1e-4)").
+STATED_GAP = 1e-4
+
+
+@pytest.mark.parametrize("robot", ["ur5", "puma560"])
+def test_package_certificates_agree_with_the_independent_references(robot: str, refs: dict) -> None:
+    """The package's certified D bound (``evaluate``'s relaxation over the joint box) against the
+    independent approximate-design solver's stored optimum over the same box: never below it
+    (a valid bound on the relaxation is above every approximate design, the reference's
+    included), and above it by no more than the stated gap plus the reference's own KW gap; the
+    best plan the independent multistart found is below it. A bound computed wrongly either way
+    fails here, whatever the package's own tests say."""
+    approx = refs["approx"][f"{robot}/D"]
+    model = _load(robot)
+    p = model.n_params
+    for k in (12, 30):
+        best = refs["best"].get(f"{robot}/D/{k}")
+        ref = approx["by_poses"][str(k)]
+        q = np.asarray(best["q"]) if best else model.random_poses(k, np.random.default_rng(0))
+        ev = optdesign.evaluate(model, q)
+        bound = ev.bounds.log_det_max
+        assert "relaxation" in ev.bounds.source
+        assert bound >= ref["log_det_approx"] - 1e-9, (robot, k)
+        slack = p * np.log1p(STATED_GAP) + (ref["log_det_bound"] - ref["log_det_approx"])
+        assert bound - ref["log_det_approx"] <= slack, (robot, k, bound - ref["log_det_approx"], slack)
+        if best:
+            assert best["value"] <= bound + 1e-9 and ev.d_efficiency <= 1.0
