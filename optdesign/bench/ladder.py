@@ -81,7 +81,7 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
     lines = []
     if d["methods_missing"]:
         lines.append(f"**Not run (method not registered in this build):** {', '.join(d['methods_missing'])}. "
-                     "Re-run `python benchmarks/run.py --only ladder` after merging them.")
+                     "Re-run `python benchmarks/run.py --only ladder --out benchmarks` after merging them.")
         lines.append("")
     lines.append("Efficiency against the tightest certified bound of the case (Hadamard for the planar "
                  "chain, or a method's own certified bound when tighter); under Rule 2 no plan reaches "

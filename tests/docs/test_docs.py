@@ -1,122 +1,187 @@
-"""The commands and snippets of README.md and docs/tutorial.md work exactly as written.
+"""Every command and snippet of README.md and docs/ works exactly as written.
 
-Each document is replayed in order in a scratch folder (the tutorial's robot file and
-hand-made plan are taken from its own code blocks), so a command that reads a file an
-earlier command wrote, with the wrong robot, fails here as it would for a reader.
+Each document is replayed in order in a scratch folder, so a command that reads a file an
+earlier command wrote, with the wrong robot, fails here as it would for a reader. Commands
+come from ``bash``/``sh`` blocks (``optdesign ...`` lines) and from ``console`` and bare
+blocks (``$ optdesign ...`` lines, with the output shown below them). Every shown output line
+must be printed, in order (``...`` elides); where the figures depend on a plan a solver finds
+rather than on the seeded inputs (:data:`ILLUSTRATIVE`), the line is compared with its numbers
+masked. Files a document only names (``done.csv``, ``safe.csv``, ``task.csv``) are made here
+for the robot its commands use; the robot file and hand-made plan of a document
+are taken from its own code blocks. One disk cache serves the whole module (the bounds of a
+robot are computed once), as a user's cache serves their later runs.
 """
 
 from __future__ import annotations
 
+import re
 import shlex
+from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+import optdesign
 from optdesign.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
-TUTORIAL = (ROOT / "docs" / "tutorial.md").read_text()
-README = (ROOT / "README.md").read_text()
+DOCS = ("README.md", "docs/tutorial.md", "docs/ordering.md", "docs/sequential.md")
+TEXT = {doc: (ROOT / doc).read_text() for doc in DOCS}
+TUTORIAL = TEXT["docs/tutorial.md"]
 
-# Too slow for the suite (minutes, or a UR5 NLP); run by hand.
-SLOW = ("optdesign bench", "--example ur5 ", "optdesign simulate")
+#: Commands run elsewhere in the suite, exactly as written plus an output folder: the quick
+#: benchmark suite takes about a minute and has its own end-to-end test.
+ELSEWHERE = {"optdesign bench --quick": "tests/cli/test_bench_quick_suite.py"}
+#: Shown outputs whose figures are illustrative: the run times of a plan that ``auto`` designs
+#: (they change with the plan found); the lines are compared with their numbers masked.
+ILLUSTRATIVE = ("optdesign order u12.csv --example ur5",)
 
 
-def blocks(text: str, lang: str) -> list[str]:
-    """The fenced code blocks of ``text`` whose fence names ``lang`` ("" for a bare fence)."""
-    out, current, in_lang = [], None, None
+@dataclass
+class Example:
+    """One command of a document, with the output lines it shows (empty when none)."""
+
+    cmd: str
+    shown: list[str] = field(default_factory=list)
+
+
+def blocks(text: str) -> list[tuple[str, str]]:
+    """The fenced code blocks of ``text``: (language, body) in order ("" for a bare fence)."""
+    out, current, lang = [], None, ""
     for line in text.splitlines(keepends=True):
         if line.startswith("```"):
             if current is None:
-                current, in_lang = [], line[3:].strip()
+                current, lang = [], line[3:].strip()
             else:
-                if in_lang == lang:
-                    out.append("".join(current))
+                out.append((lang, "".join(current)))
                 current = None
         elif current is not None:
             current.append(line)
     return out
 
 
-def commands(text: str) -> list[str]:
-    out = []
-    for block in blocks(text, "bash"):
-        for line in block.splitlines():
-            line = line.split("  #")[0].strip()
-            if line.startswith("optdesign ") and not any(s in line + " " for s in SLOW):
-                out.append(line)
-    return out
+def _strip(line: str) -> str:
+    return line.split("  #")[0].strip()
 
 
-def replay(cmds: list[str], capsys: pytest.CaptureFixture[str]) -> None:
-    for cmd in cmds:
-        code = main(shlex.split(cmd)[1:])
-        out, err = capsys.readouterr()
-        assert code == 0, f"{cmd}: {err}"
-        assert err == "", f"{cmd}: {err}"
+def examples(text: str) -> list[Example]:
+    """Every ``optdesign`` command of a document, in order, with the output shown after it."""
+    out: list[Example] = []
+    for lang, body in blocks(text):
+        if lang not in ("bash", "sh", "console", ""):
+            continue
+        for line in body.rstrip("\n").splitlines():
+            if line.startswith("$ "):
+                cmd = _strip(line[2:])
+                out.append(Example(cmd)) if cmd.startswith("optdesign ") else out.append(Example(""))
+            elif lang in ("bash", "sh") and _strip(line).startswith("optdesign "):
+                out.append(Example(_strip(line)))
+            elif out and lang in ("console", "") and out[-1].cmd and body.lstrip().startswith("$ "):
+                out[-1].shown.append(line)
+    return [e for e in out if e.cmd]
+
+
+def _mask(line: str) -> str:
+    return re.sub(r"\d+(\.\d+)?", "#", line)
+
+
+@pytest.fixture(scope="module")
+def shared_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("docs-cache")
+
+
+def _plan_file(model: optdesign.KinematicModel, q: np.ndarray, path: Path) -> None:
+    optdesign.Plan(q, model.joint_names, robot=model.name).to_csv(path)
 
 
 @pytest.fixture
-def tutorial_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    toml = next(b for b in blocks(TUTORIAL, "toml") if "my-arm.toml" in b)
-    (tmp_path / "my-arm.toml").write_text(toml)
-    plan = next(b for b in blocks(TUTORIAL, "") if b.startswith("shoulder_deg"))
-    (tmp_path / "my-plan.csv").write_text(plan)
+def scratch(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, shared_cache: Path):  # noqa: ANN201
+    """A folder with the files the documents name, the shared cache and no progress lines."""
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("OPTDESIGN_NO_PROGRESS", "1")
-    return tmp_path
+    monkeypatch.setenv("OPTDESIGN_CACHE_DIR", str(shared_cache))
+
+    def prepare(doc: str) -> Path:
+        text = TEXT[doc] if any("my-arm.toml" in b for lang, b in blocks(TEXT[doc]) if lang == "toml") else TUTORIAL
+        toml = next(b for lang, b in blocks(text) if lang == "toml" and "my-arm.toml" in b)
+        (tmp_path / "my-arm.toml").write_text(toml)
+        (tmp_path / "my-robot.toml").write_text(toml)
+        own = [b for lang, b in blocks(TEXT[doc]) if lang == "" and b.startswith("shoulder_deg")]
+        plan = own[0] if own else next(b for lang, b in blocks(TUTORIAL) if lang == "" and b.startswith("shoulder_deg"))
+        (tmp_path / "my-plan.csv").write_text(plan)
+        irb = optdesign.load_example("irb120")
+        _plan_file(irb, irb.random_poses(10, np.random.default_rng(0)), tmp_path / "done.csv")
+        arm = optdesign.load_robot(tmp_path / "my-arm.toml")
+        _plan_file(arm, arm.random_poses(50, np.random.default_rng(1)), tmp_path / "task.csv")
+        cell = optdesign.load_example("ur5-cell")
+        _plan_file(cell, cell.cell.sample_feasible(cell, 300, np.random.default_rng(2)), tmp_path / "safe.csv")
+        return tmp_path
+
+    return prepare
 
 
-def test_tutorial_commands_run_as_written(tutorial_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    pytest.importorskip("matplotlib")
-    cmds = commands(TUTORIAL)
-    assert any(c.startswith("optdesign plot std") for c in cmds) and len(cmds) >= 10
-    replay(cmds, capsys)
-    for name in ("plan.csv", "plan.yaml", "map.png", "map-joints.svg", "poses.png", "std.png", "plan_deg.csv"):
-        assert (tutorial_dir / name).stat().st_size > 0, name
-
-
-def shown_outputs(text: str) -> list[tuple[str, list[str]]]:
-    """``$ optdesign ...`` blocks: the command and the output lines shown (``...`` elides)."""
-    out = []
-    for block in blocks(text, ""):
-        lines = block.rstrip("\n").splitlines()
-        if lines and lines[0].startswith("$ optdesign "):
-            out.append((lines[0][2:], lines[1:]))
-    return out
-
-
-@pytest.mark.parametrize("doc", ["README", "tutorial"])
-def test_shown_output_is_what_the_command_prints(doc: str, tutorial_dir: Path,
-                                                 capsys: pytest.CaptureFixture[str]) -> None:
-    shown = shown_outputs(README if doc == "README" else TUTORIAL)
-    assert shown
-    for cmd, lines in shown:
-        assert main(shlex.split(cmd)[1:]) == 0
-        printed = capsys.readouterr().out.splitlines()
+def replay(doc: str, capsys: pytest.CaptureFixture[str]) -> list[Example]:
+    """Run every command of ``doc`` in order; each must exit 0, print nothing on stderr and
+    print the output it shows."""
+    ran = []
+    for ex in examples(TEXT[doc]):
+        if ex.cmd in ELSEWHERE:
+            continue
+        code = main(shlex.split(ex.cmd)[1:])
+        out, err = capsys.readouterr()
+        assert code == 0, f"{doc}: {ex.cmd}: {err}"
+        assert err == "", f"{doc}: {ex.cmd}: {err}"
+        printed = out.splitlines()
+        masked = any(ex.cmd.startswith(c) for c in ILLUSTRATIVE)
+        if masked:
+            printed = [_mask(p) for p in printed]
         at = 0
-        for line in lines:  # each shown line, in order; '...' skips any number of lines
+        for line in ex.shown:  # each shown line, in order; '...' skips any number of lines
             if line.strip() == "...":
                 continue
-            assert line in printed[at:], f"{cmd}: {line!r} not printed"
-            at = printed.index(line, at) + 1
+            want = _mask(line) if masked else line
+            assert want in printed[at:], f"{doc}: {ex.cmd}: {line!r} not printed"
+            at = printed.index(want, at) + 1
+        ran.append(ex)
+    return ran
 
 
-def test_tutorial_python_api_runs(tutorial_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_every_document_with_commands_is_replayed() -> None:
+    """A new page of docs/ with commands must be added to DOCS; the parser finds the examples."""
+    pages = {f"docs/{p.name}" for p in (ROOT / "docs").glob("*.md")}
+    with_commands = {p for p in pages if examples((ROOT / p).read_text())}
+    assert with_commands <= set(DOCS), sorted(with_commands - set(DOCS))
+    readme = examples(TEXT["README.md"])
+    order = next(e for e in readme if e.cmd.startswith("optdesign order u12.csv"))
+    assert order.shown[0] == "status: optimal (held-karp)" and len(order.shown) == 3
+    assert [e.cmd for e in readme if e.cmd.startswith("optdesign solve --example ur5-cell")] == [
+        "optdesign solve --example ur5-cell --poses 20 --out plan.csv",
+        "optdesign solve --example ur5-cell --poses 20 --candidates safe.csv"]
+    for cmd, where in ELSEWHERE.items():
+        assert any(e.cmd == cmd for e in readme)
+        assert f'"{cmd.split()[1]}", "{cmd.split()[2]}"' in (ROOT / where).read_text()
+
+
+@pytest.mark.parametrize("doc", DOCS)
+def test_commands_run_as_written_and_print_what_they_show(doc: str, scratch, capsys) -> None:  # noqa: ANN001
     pytest.importorskip("matplotlib")
-    snippets = blocks(TUTORIAL, "python")
-    assert len(snippets) == 2
-    for code in snippets:
-        exec(compile(code, "tutorial.md", "exec"), {})
+    folder = scratch(doc)
+    ran = replay(doc, capsys)
+    assert ran, doc
+    for ex in ran:  # every file a command says it writes is there
+        args = shlex.split(ex.cmd)
+        for flag in ("--out", "--plot", "--route"):
+            if flag in args and args[args.index(flag) + 1] != "-":
+                assert (folder / args[args.index(flag) + 1]).stat().st_size > 0, ex.cmd
+
+
+def test_python_snippets_run(scratch, capsys) -> None:  # noqa: ANN001
+    pytest.importorskip("matplotlib")
+    scratch("docs/tutorial.md")
+    snippets = [(doc, b) for doc in DOCS for lang, b in blocks(TEXT[doc]) if lang == "python"]
+    assert len(snippets) >= 6
+    for doc, code in snippets:
+        exec(compile(code, doc, "exec"), {})
     out = capsys.readouterr().out
     assert "optimal" in out and "D-efficiency (vs hadamard bound): 1.000000" in out
-
-
-def test_readme_commands_and_api_run(tutorial_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    pytest.importorskip("matplotlib")
-    (tutorial_dir / "my-robot.toml").write_text((tutorial_dir / "my-arm.toml").read_text())
-    cmds = commands(README)
-    assert any(c.startswith("optdesign plot map") for c in cmds)
-    replay(cmds, capsys)
-    for code in blocks(README, "python"):
-        exec(compile(code, "README.md", "exec"), {})
