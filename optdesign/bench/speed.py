@@ -128,7 +128,7 @@ def _auto_row(ctx: Context, row: tuple) -> dict[str, Any]:
 
     label, robot, crit, k, opts, target, _ = row
     model = load_model(robot)
-    with fresh_caches():
+    with fresh_caches(stop_background=ctx.quick):   # a quick run waits for no background work
         first = _timed(ctx, model, row)
         if not ctx.quick:             # a quick run's later run reads what is ready, nothing more
             compiled.wait()

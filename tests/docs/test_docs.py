@@ -87,8 +87,13 @@ def _mask(line: str) -> str:
 
 
 @pytest.fixture(scope="module")
-def shared_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("docs-cache")
+def shared_cache(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
+    """One disk cache for the module; the background work its commands start (kernel builds,
+    tight bounds) is stopped at the end, not left computing into a folder nobody reads."""
+    from optdesign.bench import stop_background_work
+
+    yield tmp_path_factory.mktemp("docs-cache")
+    stop_background_work()
 
 
 def _plan_file(model: optdesign.KinematicModel, q: np.ndarray, path: Path) -> None:
