@@ -243,19 +243,21 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
     return "\n".join(lines)
 
 
-def rescore(out_dir: Path | None = None) -> Path:
+def rescore(out_dir: str | Path) -> Path:
     """Score a stored ``results/speed.json`` against the current references and rewrite REPORT.md.
 
     The auto runs are the expensive part; the references (``make_references.py``) can be
-    refreshed afterwards without running them again.
+    refreshed afterwards without running them again. ``out_dir`` is the benchmark folder to
+    rewrite (``"benchmarks"`` for the committed one): it is never assumed.
     """
-    from . import checkout_dir, write_report
+    from . import write_report
     from ..errors import InvalidInputError
+    from ..formats.files import atomic_write
 
-    out = Path(out_dir) if out_dir is not None else checkout_dir()
-    if out is None:
-        raise InvalidInputError("rescore: no output folder given and no source checkout's benchmarks/ folder.")
+    out = Path(out_dir)
     path = out / "results" / "speed.json"
+    if not path.is_file():
+        raise InvalidInputError(f"rescore: no stored speed run {str(path)!r}.")
     data = json.loads(path.read_text())
     ctx = Context(quick=bool(data.get("quick")), out_dir=out, verbose=False)
     refs = load_references(ctx)
@@ -263,5 +265,5 @@ def rescore(out_dir: Path | None = None) -> Path:
     data["auto"] = [score_row(a, refs) for a in data["auto"]]
     data["approx_gaps"] = {k: {"kw_gap_box": v.get("kw_gap_box"), "kw_gap_candidates": v.get("kw_gap_candidates")}
                            for k, v in refs.get("approx", {}).items()}
-    path.write_text(json.dumps(data, indent=1) + "\n")
+    atomic_write(path, json.dumps(data, indent=1) + "\n")
     return write_report(out)
