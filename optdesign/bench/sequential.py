@@ -13,7 +13,7 @@ NAME = "sequential"
 TITLE = ("Building on what is known: augmenting measured poses, prior tolerances, fewest poses "
          "for a target, task-pose accuracy (I)")
 
-#: Tolerances of the prior study (SI): 0.5 mm on lengths, 0.1 deg on angles (the issue's).
+#: Tolerances of the prior study (SI): 0.5 mm on lengths, 0.1 deg on angles.
 PRIOR_STD = {"length": 5e-4, "angle": float(np.radians(0.1))}
 #: A prior so weak that it only makes a count below the minimum designable: "ignore the 10".
 WEAK = {"length": 1.0, "angle": 1.0}

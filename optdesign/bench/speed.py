@@ -3,7 +3,7 @@
 The references are not this package's solvers: ``benchmarks/references/make_references.py``
 (a separate multistart for the best plan known, a separate approximate-design solver for the
 optimum of the relaxation over the continuous box) writes ``results/references.json``, which
-this section only reads. Each row states the issue's target beside the figure measured here;
+this section only reads. Each row states its target beside the figure measured here;
 times are also given as multiples of the suite's baseline (one ``evaluate`` call) measured in
 the same run (:func:`rescore` scores stored runs against refreshed references). A plan better
 than the stored reference is reported as a fraction above 1 (the

@@ -119,7 +119,7 @@ def run(ctx: Context) -> dict[str, Any]:
         cols[kind]["median"] = _column(model, d["median_std"])
         info[kind] = {k: d[k] for k in ("draws", "seed", "singular", "used", "time_per_draw_s")}
 
-    # Monte-Carlo check of the proposed plan's predicted std (issue target: N >= 1000 within 5%).
+    # Monte-Carlo check of the proposed plan's predicted std (target: N >= 1000 runs within 5%).
     # N = 3000 in the full run: one ratio's standard error is 1.3%, so 5% is ~3.9 standard errors and
     # all 12 ratios pass by chance alone with probability ~0.999 (at N = 1000 it would be ~0.75).
     runs = 300 if ctx.quick else 3000
@@ -140,7 +140,7 @@ def run(ctx: Context) -> dict[str, Any]:
 def _mc_verdict(mc: dict[str, Any]) -> str:
     if mc["runs"] >= 1000:
         ok = mc["max_dev"] <= mc["target"]
-        return f"issue target: N >= 1000 within {mc['target'] * 100:.0f}%: {'PASS' if ok else 'FAIL'}"
+        return f"target: N >= 1000 runs within {mc['target'] * 100:.0f}%: {'PASS' if ok else 'FAIL'}"
     lim = 3.5 * mc["ratio_se"]
     return (f"quick run, N < 1000: the 5% target does not apply; within 3.5 standard errors "
             f"({lim * 100:.1f}%): {'PASS' if mc['max_dev'] <= lim else 'FAIL'}")
