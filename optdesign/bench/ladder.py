@@ -42,7 +42,7 @@ def run(ctx: Context) -> dict[str, Any]:
     methods = available_suite_methods()
     the_cases = cases()
     if ctx.quick:
-        the_cases = [the_cases[0], the_cases[3], the_cases[5]]
+        the_cases = [the_cases[5]]   # all joints below pi: Rule 2, every method at work
     rows = []
     for case, model in the_cases:
         ranges = np.degrees(np.asarray(model.upper) - np.asarray(model.lower))
@@ -81,7 +81,7 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
     lines = []
     if d["methods_missing"]:
         lines.append(f"**Not run (method not registered in this build):** {', '.join(d['methods_missing'])}. "
-                     "Re-run `python benchmarks/run.py --only ladder` after merging them.")
+                     "Re-run `python benchmarks/run.py --only ladder --out benchmarks` after merging them.")
         lines.append("")
     lines.append("Efficiency against the tightest certified bound of the case (Hadamard for the planar "
                  "chain, or a method's own certified bound when tighter); under Rule 2 no plan reaches "

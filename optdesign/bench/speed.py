@@ -1,9 +1,9 @@
-"""Issue 14's table: auto's quality and time, and its certified bounds, against independent references.
+"""auto's quality and time, and its certified bounds, against independent references.
 
 The references are not this package's solvers: ``benchmarks/references/make_references.py``
 (a separate multistart for the best plan known, a separate approximate-design solver for the
 optimum of the relaxation over the continuous box) writes ``results/references.json``, which
-this section only reads. Each row states the issue's target beside the figure measured here;
+this section only reads. Each row states its target beside the figure measured here;
 times are also given as multiples of the suite's baseline (one ``evaluate`` call) measured in
 the same run (:func:`rescore` scores stored runs against refreshed references). A plan better
 than the stored reference is reported as a fraction above 1 (the
@@ -22,12 +22,12 @@ from ..models import PlanarModel
 from .common import Context, fmt, md_table, run_method
 
 NAME = "speed"
-TITLE = "Speed and tight certificates (issue 14) against independent references"
+TITLE = "Speed of auto and select, and how tight their certificates are, against independent references"
 
 #: (row, robot, criterion, poses, options, target) of the auto runs; "quick" marks the quick subset.
 AUTO_ROWS: tuple[tuple[str, str, str, int, dict[str, Any], str, bool], ...] = (
     ("paper tight, auto D", "paper-tight", "D", 12, {}, ">= 0.9999 of best known, default budget", True),
-    ("paper tight, auto A", "paper-tight", "A", 12, {}, ">= 0.9999 of best known, default budget", True),
+    ("paper tight, auto A", "paper-tight", "A", 12, {}, ">= 0.9999 of best known, default budget", False),
     ("paper tight, auto D, effort=3", "paper-tight", "D", 12, {"effort": 3},
      "more effort buys quality while not optimal", False),
     ("ur5, auto D, effort=3", "ur5", "D", 12, {"effort": 3}, "more effort buys quality", False),
@@ -38,7 +38,7 @@ AUTO_ROWS: tuple[tuple[str, str, str, int, dict[str, Any], str, bool], ...] = (
     ("ur5, auto D", "ur5", "D", 12, {}, ">= 0.998 of best known, < 1 s", True),
     ("ur5, auto D", "ur5", "D", 20, {}, "< 1 s", False),
     ("ur5, auto D", "ur5", "D", 30, {}, "< 1 s", False),
-    ("puma560, auto D", "puma560", "D", 12, {}, ">= 0.998 of best known, < 1 s", True),
+    ("puma560, auto D", "puma560", "D", 12, {}, ">= 0.998 of best known, < 1 s", False),
     ("puma560, auto D", "puma560", "D", 20, {}, "< 1 s", False),
     ("puma560, auto D", "puma560", "D", 30, {}, "< 1 s", False),
     ("ur5, auto A", "ur5", "A", 20, {}, "< 2 s", False),
@@ -128,10 +128,11 @@ def _auto_row(ctx: Context, row: tuple) -> dict[str, Any]:
 
     label, robot, crit, k, opts, target, _ = row
     model = load_model(robot)
-    with fresh_caches():
+    with fresh_caches(stop_background=ctx.quick):   # a quick run waits for no background work
         first = _timed(ctx, model, row)
-        compiled.wait()
-        relax_cache.wait()            # the tight bound the first run computes in the background
+        if not ctx.quick:             # a quick run's later run reads what is ready, nothing more
+            compiled.wait()
+            relax_cache.wait()        # the tight bound the first run computes in the background
         later = []
         for _ in range(1 if ctx.quick else LATER_RUNS):   # repeatable: the median, as the baseline
             clear_memory_caches()
@@ -180,7 +181,7 @@ def _select_rows(ctx: Context) -> dict[str, Any]:
     arm = "ur10" if "ur10" in list_examples()["robots"] else "ur5"
     model = load_example(arm)
     blocks = model.weighted_jacobian(model.random_poses(SELECT_N, np.random.default_rng(ctx.seed + 99)))
-    ks = (12, 21, 30) if ctx.quick else tuple(range(12, 31, 3))
+    ks = (12, 30) if ctx.quick else tuple(range(12, 31, 3))
     rows = []
     for k in ks:
         t0, c0 = time.perf_counter(), time.process_time()
@@ -220,7 +221,9 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
                  "bound, starts compiling its kernels, which it uses once ready, and starts the tight "
                  "bound in the background). Later run: any call after it, at any pose count (a new "
                  "process: the bounds and the compiled kernels read from the disk cache), the median "
-                 f"time of {LATER_RUNS}; the bound column is the later run's. Times in s and as "
+                 + (f"time of {LATER_RUNS}" if not d.get("quick") else "one run (quick run: it does not wait "
+                    "for the background kernels and tight bound, so it may run without them)")
+                 + "; the bound column is the later run's. Times in s and as "
                  "multiples of the baseline; same plan: whether every run returned the same poses.")
     lines.append("")
     lines.append(md_table(["case", "poses", "status", "of best known", "first run (s)", "first (x baseline)",
@@ -240,19 +243,21 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
     return "\n".join(lines)
 
 
-def rescore(out_dir: Path | None = None) -> Path:
+def rescore(out_dir: str | Path) -> Path:
     """Score a stored ``results/speed.json`` against the current references and rewrite REPORT.md.
 
     The auto runs are the expensive part; the references (``make_references.py``) can be
-    refreshed afterwards without running them again.
+    refreshed afterwards without running them again. ``out_dir`` is the benchmark folder to
+    rewrite (``"benchmarks"`` for the committed one): it is never assumed.
     """
-    from . import checkout_dir, write_report
+    from . import write_report
     from ..errors import InvalidInputError
+    from ..formats.files import atomic_write
 
-    out = Path(out_dir) if out_dir is not None else checkout_dir()
-    if out is None:
-        raise InvalidInputError("rescore: no output folder given and no source checkout's benchmarks/ folder.")
+    out = Path(out_dir)
     path = out / "results" / "speed.json"
+    if not path.is_file():
+        raise InvalidInputError(f"rescore: no stored speed run {str(path)!r}.")
     data = json.loads(path.read_text())
     ctx = Context(quick=bool(data.get("quick")), out_dir=out, verbose=False)
     refs = load_references(ctx)
@@ -260,5 +265,5 @@ def rescore(out_dir: Path | None = None) -> Path:
     data["auto"] = [score_row(a, refs) for a in data["auto"]]
     data["approx_gaps"] = {k: {"kw_gap_box": v.get("kw_gap_box"), "kw_gap_candidates": v.get("kw_gap_candidates")}
                            for k, v in refs.get("approx", {}).items()}
-    path.write_text(json.dumps(data, indent=1) + "\n")
+    atomic_write(path, json.dumps(data, indent=1) + "\n")
     return write_report(out)
