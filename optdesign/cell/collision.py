@@ -1,15 +1,20 @@
-"""Self-collision on a URDF's collision shapes, with pinocchio and coal (optional extra).
+"""The URDF's collision shapes, with pinocchio and coal (optional extra): self-collision and planes.
 
 ``[constraints.self_collision] use_collision_geometry = true`` checks every pair of the
 URDF's ``<collision>`` shapes, except pairs on the same body or on bodies at most
-``skip_adjacent`` joints apart along the tree, and the pairs an SRDF disables. The amount of
-a violation is the deepest penetration (coal's signed distance), at least 1 micrometre for
-a pair in contact. Install with ``pip install 'optdesign-calib[collision]'``.
+``skip_adjacent`` joints apart along the tree, and the pairs an SRDF disables, with coal's
+collision query (the verdict is coal's; the amount is the deepest contact's penetration,
+at least :data:`_CONTACT`). The robot planes are checked against every shape that moves
+with the arm's joints (its lowest point along the normal, exact:
+:mod:`optdesign.cell.shapes`), besides the capsules. ``package://`` mesh paths are found
+without ROS: in ``package_dirs``, the URDF's folder and its parents, and example-robot-data
+when installed. Install with ``pip install 'optdesign-calib[collision]'``.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,9 +25,16 @@ from numpy.typing import NDArray
 
 from ..errors import InvalidInputError, RobotFileError
 
-__all__ = ["UrdfCollision", "collision_from_table", "collision_available"]
+__all__ = ["UrdfCollision", "collision_from_table", "collision_available", "package_dirs"]
 
-_CONTACT = 1e-6  # m: the amount reported for shapes in contact without a measurable depth
+#: m: the amount reported for a pair coal finds in collision with no deeper contact; just above
+#: the feasibility tolerance, so that coal's verdict is the cell's.
+_CONTACT = 2e-6
+#: Contacts coal reports per pair in collision (the deepest is the amount: for meshes, the deepest
+#: of the first few triangle contacts, a lower bound of the overlap; the verdict is exact).
+_MAX_CONTACTS = 8
+#: m: largest misfit between the collision URDF's joint origins and the robot's arm points.
+_FRAME_FIT = 1e-6
 
 
 def collision_available() -> bool:
@@ -30,9 +42,32 @@ def collision_available() -> bool:
     return all(importlib.util.find_spec(m) is not None for m in ("pinocchio", "coal"))
 
 
+def _example_robot_data_share() -> Path | None:
+    """The ``share`` folder of an installed example-robot-data (its ``package://`` root), or None."""
+    from importlib import metadata
+
+    try:
+        dist = metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError:
+        return None
+    share = Path(str(dist.locate_file("cmeel.prefix/share")))
+    return share if (share / "example-robot-data").is_dir() else None
+
+
+def package_dirs(urdf: Path, extra: tuple[Path, ...] = ()) -> list[str]:
+    """Where ``package://name/...`` meshes of ``urdf`` are looked for, in order: ``extra``, the
+    URDF's folder and each of its parents, example-robot-data's share folder (if installed)."""
+    here = urdf.resolve().parent
+    dirs = [*extra, here, *here.parents]
+    share = _example_robot_data_share()
+    if share is not None:
+        dirs.append(share)
+    return list(dict.fromkeys(str(d) for d in dirs))
+
+
 @dataclass(frozen=True, eq=False)
 class UrdfCollision:
-    """The collision shapes of a URDF, checked pose by pose with pinocchio.
+    """The collision shapes of a URDF, checked pose by pose with pinocchio and coal.
 
     Attributes
     ----------
@@ -41,12 +76,15 @@ class UrdfCollision:
     skip_adjacent : int
     joint_names : tuple of str
         The robot's joints, in the order of the columns of a pose (mapped by name).
+    extra_dirs : tuple of Path
+        Folders searched first for ``package://`` meshes.
     """
 
     urdf: Path
     srdf: Path | None
     skip_adjacent: int
     joint_names: tuple[str, ...]
+    extra_dirs: tuple[Path, ...] = ()
     _state: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def __getstate__(self) -> dict[str, Any]:
@@ -61,27 +99,36 @@ class UrdfCollision:
 
         model = pin.buildModelFromUrdf(str(self.urdf))
         geom = pin.buildGeomFromUrdf(model, str(self.urdf), pin.GeometryType.COLLISION,
-                                     package_dirs=[str(self.urdf.parent)])
+                                     package_dirs=package_dirs(self.urdf, self.extra_dirs))
         geom.addAllCollisionPairs()
         if self.srdf is not None:
             pin.removeCollisionPairs(model, geom, str(self.srdf))
         depth = _joint_depths(model)
-        for cp in list(geom.collisionPairs):
-            a = geom.geometryObjects[cp.first].parentJoint
-            b = geom.geometryObjects[cp.second].parentJoint
-            if _chain_gap(model, depth, a, b) <= self.skip_adjacent:
-                geom.removeCollisionPair(cp)
-        cols = []
+        # Copy the indices first: the pair objects are views into pinocchio's vector, which
+        # removing a pair shifts under them (pairs would be skipped).
+        kept = [(int(cp.first), int(cp.second)) for cp in geom.collisionPairs
+                if _chain_gap(model, depth, geom.geometryObjects[cp.first].parentJoint,
+                              geom.geometryObjects[cp.second].parentJoint) > self.skip_adjacent]
+        geom.removeAllCollisionPairs()
+        for a, b in kept:
+            geom.addCollisionPair(pin.CollisionPair(a, b))
+        cols, jids = [], []
         for name in self.joint_names:
             if not model.existJointName(name):
                 raise InvalidInputError(f"The collision URDF {self.urdf.name} has no joint {name!r}.")
-            jm = model.joints[model.getJointId(name)]
+            jids.append(model.getJointId(name))
+            jm = model.joints[jids[-1]]
             cols.append((jm.idx_q, jm.nq))
-        labels = tuple(f"{geom.geometryObjects[cp.first].name} and {geom.geometryObjects[cp.second].name}"
-                       for cp in geom.collisionPairs)
-        self._state.update(pin=pin, model=model, data=model.createData(), geom=geom,
-                           gdata=pin.GeometryData(geom), cols=cols, neutral=pin.neutral(model),
-                           labels=labels)
+        objs = geom.geometryObjects
+        labels = tuple(f"{objs[a].name} and {objs[b].name}" for a, b in kept)
+        moving = [k for k, o in enumerate(objs) if any(j in list(model.supports[o.parentJoint]) for j in jids)]
+        import coal
+
+        verdict = coal.CollisionRequest()  # the verdict alone: contacts only on the pairs in collision
+        verdict.enable_contact, verdict.num_max_contacts = False, 1
+        self._state.update(pin=pin, coal=coal, request=verdict, pairs=kept, gdata=pin.GeometryData(geom), model=model, data=model.createData(), geom=geom,
+                           cols=cols, jids=jids, neutral=pin.neutral(model), labels=labels,
+                           moving=moving, shape_names=tuple(objs[k].name for k in moving))
         return self._state
 
     @property
@@ -106,26 +153,158 @@ class UrdfCollision:
 
     def penetration(self, model: Any, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64],
                                                                         tuple[str, ...]]:
-        """Deepest penetration (m,) over the checked pairs, the pair's index, the pair labels."""
+        """Deepest penetration (m,) over the checked pairs, the pair's index, the pair labels.
+
+        A pose is in collision exactly when coal's collision query finds a pair in contact;
+        the amount is then the deepest of its contacts' penetrations (at least
+        :data:`_CONTACT`, so that it counts), and 0 otherwise. Distances cannot say it:
+        coal's distance of two intersecting meshes is 0, whatever their overlap. The
+        contacts are asked only for the pairs found in collision (they cost the most).
+        """
         st = self._build()
-        pin, pm, data, geom, gdata = st["pin"], st["model"], st["data"], st["geom"], st["gdata"]
+        coal = st["coal"]
+        req = coal.CollisionRequest()
+        req.enable_contact, req.num_max_contacts = True, _MAX_CONTACTS
+        amount = np.zeros(len(q := self._columns(q)))
+        which = np.full(q.shape[0], -1)
+        for k, x in enumerate(self._pin_qs(q)):
+            hits = self._collisions(x, stop=False)
+            if not hits:
+                continue
+            depth = np.zeros(len(st["labels"]))
+            for i, (ga, ta, gb, tb) in hits:
+                res = coal.CollisionResult()
+                coal.collide(ga, ta, gb, tb, req, res)
+                depth[i] = max(max((-c.penetration_depth for c in res.getContacts()), default=0.0), _CONTACT)
+            j = int(np.argmax(depth))
+            amount[k], which[k] = depth[j], j
+        return amount, which, st["labels"]
+
+    def collides(self, model: Any, q: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether each pose (m,) has a pair in collision (coal's verdict, as :meth:`penetration`)."""
+        return np.array([bool(self._collisions(x, stop=True)) for x in self._pin_qs(self._columns(q))],
+                        dtype=bool)
+
+    def _collisions(self, x: NDArray[np.float64], stop: bool) -> list[tuple[int, tuple[Any, ...]]]:
+        """The pairs (index, (shape, placement, shape, placement)) in collision at configuration ``x``.
+
+        coal's own queries with fresh requests: pinocchio's stored requests reuse the last
+        GJK guess, with which coal missed overlapping cylinders without contacts.
+        """
+        st = self._build()
+        pin, coal, objs = st["pin"], st["coal"], st["geom"].geometryObjects
+        pin.updateGeometryPlacements(st["model"], st["data"], st["geom"], st["gdata"], x)
+        oMg, req = st["gdata"].oMg, st["request"]
+        tf = [_tf(coal, oMg[g]) for g in range(len(objs))]
+        out = []
+        for i, (a, b) in enumerate(st["pairs"]):
+            if coal.collide(objs[a].geometry, tf[a], objs[b].geometry, tf[b], req, coal.CollisionResult()):
+                out.append((i, (objs[a].geometry, tf[a], objs[b].geometry, tf[b])))
+                if stop:
+                    break
+        return out
+
+    def _columns(self, q: Any) -> NDArray[np.float64]:
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if q.shape[1] != len(self.joint_names):
             raise InvalidInputError(f"Poses for the collision check need {len(self.joint_names)} columns; "
                                     f"got {q.shape[1]}.")
-        amount = np.zeros(q.shape[0])
-        which = np.full(q.shape[0], -1)
-        for k, x in enumerate(self._pin_qs(q)):
-            if not pin.computeCollisions(pm, data, geom, gdata, x, False):
-                continue
-            pin.computeDistances(pm, data, geom, gdata, x)
-            depth = np.array([-r.min_distance for r in gdata.distanceResults])
-            hit = np.array([r.isCollision() for r in gdata.collisionResults])
-            depth = np.where(hit, np.maximum(depth, _CONTACT), depth)
-            j = int(np.argmax(depth))
-            amount[k], which[k] = max(depth[j], _CONTACT), j
-        return amount, which, st["labels"]
+        return q
 
+    @property
+    def moving_indices(self) -> list[int]:
+        """Indices among the URDF's geometry objects of the shapes :attr:`shape_names` names."""
+        return list(self._build()["moving"])
+
+    @property
+    def shape_names(self) -> tuple[str, ...]:
+        """The shapes that move with the arm's joints (those checked against the planes)."""
+        return self._build()["shape_names"]
+
+    def frame(self, model: Any) -> NDArray[np.float64]:
+        """The transform (4, 4) from the collision URDF's root frame to the cell's (the robot's base).
+
+        Fitted on the joint origins of ``model`` (its arm points after each joint) and of the
+        URDF at a few poses; a one-line InvalidInputError when they do not match (a collision
+        URDF of another robot, or DH frames, whose origins are not the URDF joints').
+        """
+        st = self._build()
+        if "frame" in st:
+            return st["frame"]
+        from .shapes import fit_rigid
+
+        pin, pm, data = st["pin"], st["model"], st["data"]
+        q = model.random_poses(4, np.random.default_rng(0))
+        n = len(self.joint_names)
+        P = np.asarray(model.joint_positions(q), dtype=float)
+        if P.ndim != 3 or P.shape[1] != n + 3 or P.shape[2] != 3:
+            raise InvalidInputError(f"Robot {model.name!r} has no arm point per joint to place the shapes "
+                                    f"of {self.urdf.name} in the cell.")
+        world = []
+        for x in self._pin_qs(q):
+            pin.forwardKinematics(pm, data, x)
+            world.append([np.array(data.oMi[j].translation, dtype=float) for j in st["jids"]])  # copies: views change
+        T, misfit = fit_rigid(np.concatenate(world), P[:, 1:n + 1].reshape(-1, 3))
+        if misfit > _FRAME_FIT:
+            raise InvalidInputError(f"The joints of the collision URDF {self.urdf.name} do not sit at the arm "
+                                    f"points of robot {model.name!r} (off by {misfit * 1e3:.3g} mm), so its "
+                                    "shapes cannot be placed against the cell's planes.")
+        st["frame"] = T
+        return T
+
+    def placements(self, model: Any, q: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Rotations (m, S, 3, 3) and positions (m, S, 3) in the cell's frame of the moving shapes."""
+        st = self._build()
+        pin, pm, data, geom, gdata = st["pin"], st["model"], st["data"], st["geom"], st["gdata"]
+        T = self.frame(model)
+        q = self._columns(q)
+        S = len(st["moving"])
+        R, t = np.empty((q.shape[0], S, 3, 3)), np.empty((q.shape[0], S, 3))
+        for k, x in enumerate(self._pin_qs(q)):
+            pin.updateGeometryPlacements(pm, data, geom, gdata, x)
+            for s, g in enumerate(st["moving"]):
+                M = gdata.oMg[g]
+                R[k, s], t[k, s] = M.rotation, M.translation
+        return T[:3, :3] @ R, t @ T[:3, :3].T + T[:3, 3]
+
+    def plane_gaps(self, model: Any, q: Any, point: NDArray[np.float64], normal: NDArray[np.float64],
+                   placed: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+                   ) -> NDArray[np.float64]:
+        """Signed distance (m, S) of each moving shape's lowest point along ``normal`` to the plane.
+
+        ``placed`` is :meth:`placements` at ``q`` when already computed.
+        """
+        st = self._build()
+        if "support" not in st:
+            from .shapes import support_function
+
+            objs = st["geom"].geometryObjects
+            st["support"] = [support_function(objs[g].geometry, objs[g].name) for g in st["moving"]]
+        R, t = self.placements(model, q) if placed is None else placed
+        n = np.asarray(normal, dtype=float)
+        W = np.einsum("msji,j->msi", R, n)  # the normal in each shape's frame
+        out = t @ n - float(np.asarray(point, dtype=float) @ n)
+        for s, h in enumerate(st["support"]):
+            out[:, s] += h(W[:, s])
+        return np.where(self.mounted(model, point, normal), np.inf, out)
+
+    def mounted(self, model: Any, point: NDArray[np.float64], normal: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """The moving shapes (S,) whose distance to the plane no joint changes: the robot's mount.
+
+        A shoulder turning about the normal of the table it stands on keeps its height: it
+        sits on the table by construction, and is not checked against it (as the base).
+        Found at poses spread over the joint ranges (the corners and 64 random poses).
+        """
+        st = self._build()
+        key = (tuple(np.round(point, 12)), tuple(np.round(normal, 12)))
+        cache = st.setdefault("mounted", {})
+        if key not in cache:
+            lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
+            q = np.vstack([lo, hi, model.random_poses(64, np.random.default_rng(0))])
+            cache[key] = np.zeros(len(st["moving"]), dtype=bool)  # while the gaps below are found
+            g = self.plane_gaps(model, q, point, normal)
+            cache[key] = np.ptp(g, axis=0) <= 1e-9
+        return cache[key]
 
     def pair_distances(self, model: Any, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Distance (m, P) of each checked shape pair at each pose (coal's signed distance, m).
@@ -135,28 +314,37 @@ class UrdfCollision:
         """
         st = self._build()
         pin, pm, data, geom, gdata = st["pin"], st["model"], st["data"], st["geom"], st["gdata"]
-        q = np.atleast_2d(np.asarray(q, dtype=float))
+        q = self._columns(q)
         out = np.empty((q.shape[0], len(st["labels"])))
         for k, x in enumerate(self._pin_qs(q)):
             pin.computeDistances(pm, data, geom, gdata, x)
             out[k] = [r.min_distance for r in gdata.distanceResults]
         return np.where(out > 0, out, np.minimum(out, -_CONTACT))
 
-    # long: finite differences of every shape's placement, per joint, over the sampled poses
     def pair_levers(self, model: Any, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """How fast (m per rad, or m per m) each pair's distance can change per joint, (P, n).
 
         A joint that moves both shapes of a pair (or neither) moves them rigidly together and
         leaves their distance; one that moves only one shape changes it at most by the speed
-        of that shape's points: the speed of its bounding sphere's centre (finite differences
-        of its placement, the largest over the poses ``q``) plus the sphere's radius (the
-        frame turns at the joint's rate for a revolute joint). coal's distances move by a few
+        of that shape's points (:meth:`shape_levers`). coal's distances move by a few
         1e-7 m even under a motion that keeps them (its GJK tolerance), within the micrometre
         by which a pose counts as free (:data:`~optdesign.cell.violations.FEASIBILITY_TOL`).
         """
+        lev, moves = self.shape_levers(model, q)
+        out = np.zeros((len(self._build()["pairs"]), lev.shape[1]))
+        for k, (a, b) in enumerate(self._build()["pairs"]):
+            out[k] = np.where(moves[a] & ~moves[b], lev[a], 0.0) + np.where(moves[b] & ~moves[a], lev[b], 0.0)
+        return out
+
+    def shape_levers(self, model: Any, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """The speed bound (G, n) of every shape's points per joint, and which joints move it (G, n).
+
+        The speed of its bounding sphere's centre (finite differences of its placement, the
+        largest over the poses ``q``) plus the sphere's radius (the frame turns at the
+        joint's rate for a revolute joint); 0 for a joint that does not move it.
+        """
         st = self._build()
-        pin, pm, data, geom, gdata = st["pin"], st["model"], st["data"], st["geom"], st["gdata"]
-        jid = [pm.getJointId(name) for name in self.joint_names]
+        pin, pm, data, geom = st["pin"], st["model"], st["data"], st["geom"]
         objs = geom.geometryObjects
         centre, radius = [], []
         for o in objs:
@@ -177,15 +365,13 @@ class UrdfCollision:
                 dq = np.zeros(n)
                 dq[j] = h
                 speed[:, j] = np.maximum(speed[:, j], np.linalg.norm(centres(qk + dq) - c0, axis=1) / h)
-        moves = np.array([[jid[j] in list(pm.supports[o.parentJoint]) for j in range(n)] for o in objs])
+        moves = np.array([[st["jids"][j] in list(pm.supports[o.parentJoint]) for j in range(n)] for o in objs])
         turn = np.array([1.0 if t == "revolute" else 0.0 for t in model.joint_types])
-        shape_lev = np.where(moves, speed + np.array(radius)[:, None] * turn[None, :], 0.0)
-        out = np.zeros((len(geom.collisionPairs), n))
-        for k, cp in enumerate(geom.collisionPairs):
-            a, b = cp.first, cp.second
-            out[k] = np.where(moves[a] & ~moves[b], shape_lev[a], 0.0) + np.where(moves[b] & ~moves[a],
-                                                                                 shape_lev[b], 0.0)
-        return out
+        return np.where(moves, speed + np.array(radius)[:, None] * turn[None, :], 0.0), moves
+
+
+def _tf(coal: Any, M: Any) -> Any:
+    return coal.Transform3s(np.asarray(M.rotation), np.asarray(M.translation))
 
 
 def _joint_depths(model: Any) -> list[int]:
@@ -214,6 +400,19 @@ def _robot_urdf(robot_file: Path | None) -> Path | None:
     return robot_file.parent / rel if isinstance(rel, str) and rel else None
 
 
+def _package_dirs_key(val: Any, base: Path, where: str) -> tuple[Path, ...]:
+    """``package_dirs = ["folder", ...]`` (relative to the robot file), each an existing folder."""
+    if val is None:
+        return ()
+    if not isinstance(val, list) or not all(isinstance(v, str) and v for v in val):
+        raise RobotFileError(f"{where}: 'package_dirs' must be a list of folder names; got {val!r}.")
+    out = tuple(base / v for v in val)
+    for d in out:
+        if not d.is_dir():
+            raise RobotFileError(f"{where}: the package_dirs folder {d} does not exist.")
+    return out
+
+
 def collision_from_table(tab: dict[str, Any], model: Any, where: str, robot_file: Path | None,
                          skip: int) -> UrdfCollision:
     """The :class:`UrdfCollision` a ``[constraints.self_collision]`` table asks for (checked)."""
@@ -234,14 +433,21 @@ def collision_from_table(tab: dict[str, Any], model: Any, where: str, robot_file
     for key, p in (("urdf", urdf), ("srdf", paths["srdf"])):
         if p is not None and not p.is_file():
             raise RobotFileError(f"{where}: the {key} file {p} does not exist.")
+    extra = _package_dirs_key(tab.get("package_dirs"), base, where)
     col = UrdfCollision(urdf=urdf, srdf=paths["srdf"], skip_adjacent=skip,
-                        joint_names=tuple(model.joint_names))
+                        joint_names=tuple(model.joint_names), extra_dirs=extra)
     try:
         n = col.n_pairs
     except InvalidInputError as e:
         raise RobotFileError(f"{where}: {e}") from None
     except Exception as e:  # pinocchio's parser raises plain exceptions; one line for the user
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        missing = re.search(r"Mesh (\S+) could not be found", msg)
+        if missing:
+            raise RobotFileError(f"{where}: the collision mesh {missing.group(1)} of {urdf.name} is in none "
+                                 "of package_dirs, the URDF's folder and its parents, example-robot-data; "
+                                 "give the folder holding its package in package_dirs = [...] of "
+                                 "[constraints.self_collision].") from None
         raise RobotFileError(f"{where}: pinocchio cannot read {urdf.name}: {msg}") from None
     if n == 0:
         raise RobotFileError(f"{where}: {urdf.name} has no pair of collision shapes left to check "

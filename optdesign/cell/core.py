@@ -172,6 +172,7 @@ class Cell:
             P, R = arm_points(model, q, self.skeleton)
             cols += self._geometric_columns(model, q, P, R)
         if self.self_collision is not None and self.self_collision.meshes is not None:
+            cols = self._with_shapes_on_planes(model, q, cols)
             amount, idx, labels = self.self_collision.meshes.penetration(model, q)
             cols.append(("self_collision", "m", amount, idx, labels))
         m = q.shape[0]
@@ -208,8 +209,11 @@ class Cell:
             sc, t = self.self_collision, self.tracker
             if sc is not None and sc.meshes is not None and not (t is not None and t.line_of_sight):
                 # the costly part is the URDF shapes alone: the other columns are those just checked
-                amount = sc.meshes.penetration(model, q[idx])[0]
-                ok[idx] = amount <= FEASIBILITY_TOL  # as Violations counts it (NaN fails)
+                free = np.ones(idx.size, dtype=bool)
+                for gap in self.shape_plane_gaps(model, q[idx]):
+                    free &= -gap.min(axis=1, initial=np.inf) <= FEASIBILITY_TOL  # as Violations counts
+                ok[idx[free]] = ~sc.meshes.collides(model, q[idx[free]])
+                ok[idx[~free]] = False
             else:
                 ok[idx] = self.violations(model, q[idx]).feasible
         return ok
@@ -226,6 +230,38 @@ class Cell:
             raise InvalidInputError(f"{what[:1].upper() + what[1:]} violate the measuring cell of robot "
                                     f"{model.name!r} ({bad.size} of {v.n_poses} poses); first "
                                     f"{v.describe(int(bad[0]))}.")
+
+    def _robot_planes(self) -> list[int]:
+        return [k for k, pl in enumerate(self.planes) if pl.applies_to == "robot"]
+
+    def shape_plane_gaps(self, model: Any, q: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+        """Per robot plane, the gap (m, S) of each moving URDF shape beyond the clearance (m;
+        +inf for the shapes mounted on the plane); empty without URDF shapes or robot planes."""
+        meshes = self.self_collision.meshes if self.self_collision is not None else None
+        planes = self._robot_planes()
+        if meshes is None or not planes or not len(meshes.shape_names):
+            return []
+        placed = meshes.placements(model, q)
+        return [meshes.plane_gaps(model, q, self.planes[k].point, self.planes[k].normal, placed)
+                - self.planes[k].clearance for k in planes]
+
+    def _with_shapes_on_planes(self, model: Any, q: NDArray[np.float64],
+                               cols: list[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
+        """The robot planes' columns with the URDF shapes besides the capsules (the worse of the two)."""
+        gaps = self.shape_plane_gaps(model, q)
+        if not gaps:
+            return cols
+        shapes = self.self_collision.meshes.shape_names  # type: ignore[union-attr]
+        out = list(cols)
+        rows = np.arange(q.shape[0])
+        for k, gap in zip(self._robot_planes(), gaps):
+            c = next(i for i, col in enumerate(out) if col[0] == self.planes[k].name)
+            name, unit, amount, idx, labels = out[c]
+            s = np.argmin(gap, axis=1)
+            worse = -gap[rows, s] > amount
+            out[c] = (name, unit, np.where(worse, -gap[rows, s], amount),
+                      np.where(worse, len(labels) + s, idx), tuple(labels) + shapes)
+        return out
 
     def _geometric_columns(self, model: Any, q: NDArray[np.float64], P: NDArray[np.float64],
                            R: NDArray[np.float64] | None) -> list[tuple[Any, ...]]:

@@ -28,7 +28,7 @@ CONSTRAINT_KEYS: dict[str, set[str]] = {
     "plane": {"name", "point_m", "normal", "clearance_m", "applies_to"},
     "marker_box": {"min_m", "max_m"},
     "tracker": {"position_m", "range_m", "max_incidence_deg", "marker_axis", "line_of_sight"},
-    "self_collision": {"skip_adjacent", "use_collision_geometry", "srdf", "urdf"},
+    "self_collision": {"skip_adjacent", "use_collision_geometry", "srdf", "urdf", "package_dirs"},
 }
 
 
@@ -179,7 +179,7 @@ def _self_collision(tab: dict[str, Any], model: Any, where: str,
     if not isinstance(use, bool):
         raise RobotFileError(f"{where}: 'use_collision_geometry' must be true or false; got {use!r}.")
     if not use:
-        for key in ("srdf", "urdf"):
+        for key in ("srdf", "urdf", "package_dirs"):
             if key in tab:
                 raise RobotFileError(f"{where}: '{key}' needs use_collision_geometry = true.")
         return SelfCollision(skip_adjacent=skip)
@@ -233,8 +233,14 @@ def parse_constraints(table: dict[str, Any], model: Any, where: str, *,
     box = _sub(table, "marker_box", where)
     trk = _sub(table, "tracker", where)
     sc = _sub(table, "self_collision", where)
-    return Cell(skeleton=skel, link_radius=radius, joint_margin=_margin(table, model, where),
+    cell = Cell(skeleton=skel, link_radius=radius, joint_margin=_margin(table, model, where),
                 planes=planes, marker_box=None if box is None else _marker_box(box, where),
                 tracker=None if trk is None else _tracker(trk, model, where),
                 self_collision=None if sc is None else _self_collision(
                     sc, model, where, _robot_file(where, robot_file)))
+    if cell.self_collision is not None and cell.self_collision.meshes is not None:
+        try:  # the shapes' frame and kinds, checked once here rather than at the first pose
+            cell.violations(model, np.asarray(model.lower, dtype=float)[None, :])
+        except InvalidInputError as e:
+            raise RobotFileError(f"{where}: {e}") from None
+    return cell

@@ -13,7 +13,8 @@ For one symbolic pose ``q`` the rows ``lbg <= g(q) <= ubg`` are:
   distance of a point to a segment (clamped projection) is continuously differentiable.
 
 The joint margins are not rows: they are the variable bounds ``cell.joint_bounds(model)``.
-URDF collision shapes have no smooth form; plans using them are checked exactly.
+URDF collision shapes (self-collision, and the robot planes against them) have no smooth
+form here; plans using them are checked exactly.
 """
 
 from __future__ import annotations

@@ -117,3 +117,32 @@ def test_staged_feasibility_is_the_full_check() -> None:
     ok = model.cell.feasible(model, q)
     np.testing.assert_array_equal(ok, model.cell.violations(model, q).feasible)
     assert ok.any() and not ok.all()
+
+
+@pytest.mark.parametrize("make", ["Sphere(0.1)", "Box(0.1, 0.2, 0.3)", "Cylinder(0.05, 0.4)", "Capsule(0.05, 0.4)",
+                                  "Cone(0.1, 0.3)", "Ellipsoid(0.1, 0.2, 0.05)"])
+def test_lowest_point_of_each_primitive_is_coal_s_halfspace_depth(make: str) -> None:
+    """The closed-form support of :mod:`optdesign.cell.shapes` against coal's shape-halfspace contact."""
+    import coal
+
+    from optdesign.cell.shapes import support_function
+
+    shape = eval("coal." + make)
+    h = support_function(shape, make)
+    rng = np.random.default_rng(0)
+    half = coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)  # the obstacle z <= 0
+    req = coal.CollisionRequest()
+    req.enable_contact = True
+    checked = 0
+    for _ in range(40):
+        quat = rng.standard_normal(4)
+        R = coal.Quaternion(*(quat / np.linalg.norm(quat))).matrix()
+        t = np.array([0.0, 0.0, rng.uniform(-0.05, 0.05)])
+        low = t[2] + h((R.T @ np.array([0.0, 0.0, 1.0]))[None, :])[0]  # lowest z of the placed shape
+        res = coal.CollisionResult()
+        if coal.collide(shape, coal.Transform3s(R, t), half, coal.Transform3s(), req, res):
+            checked += 1
+            assert -low == pytest.approx(-min(c.penetration_depth for c in res.getContacts()), abs=1e-9)
+        else:
+            assert low >= -1e-9
+    assert checked > 10
