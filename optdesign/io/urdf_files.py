@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from ..errors import RobotFileError
@@ -11,11 +12,26 @@ __all__ = ["read_urdf_text", "is_xacro"]
 
 
 
+#: What only a xacro file holds: its elements (``<xacro:macro>``, ``<xacro:include>``, ...) or
+#: its substitutions (``${h}``, ``$(find pkg)``), outside comments. The namespace declaration
+#: alone is not one: many plain URDFs keep ``xmlns:xacro`` (and commented-out xacro) from the
+#: xacro they were expanded from.
+_XACRO_MARK = re.compile(r"<\s*xacro:|\$\{|\$\(")
+_COMMENT = re.compile(r"<!--.*?-->", re.DOTALL)
+
+
 def is_xacro(path: Path, text: str | None = None) -> bool:
-    """Whether ``path`` is a xacro file (by its suffix, or the xacro namespace in its text)."""
+    """Whether ``path`` is a xacro file: by its suffix, or by xacro elements or substitutions in its text."""
     if path.suffix.lower() == ".xacro" or path.name.lower().endswith(".urdf.xacro"):
         return True
-    return text is not None and "xmlns:xacro" in text[:4096]
+    return text is not None and _XACRO_MARK.search(_COMMENT.sub("", text)) is not None
+
+
+def _expanded_name(path: Path) -> str:
+    """A name for the expanded URDF beside ``path``, never ``path`` itself."""
+    stem = path.name.removesuffix(".xacro").removesuffix(".urdf")
+    out = f"{stem}.urdf"
+    return f"{stem}.expanded.urdf" if out == path.name else out
 
 
 def _expand_xacro(path: Path, where: str) -> str:
@@ -23,9 +39,8 @@ def _expand_xacro(path: Path, where: str) -> str:
         import xacro
     except ImportError:
         raise RobotFileError(f"{where}: {path} is a xacro file; expand it first (xacro {path.name} > "
-                             f"{path.name.removesuffix('.xacro').removesuffix('.urdf')}.urdf) and name "
-                             "the .urdf, or pip install 'optdesign-calib[xacro]' to expand it on loading."
-                             ) from None
+                             f"{_expanded_name(path)}) and name the .urdf, or pip install "
+                             "'optdesign-calib[xacro]' to expand it on loading.") from None
     try:
         return str(xacro.process_file(str(path)).toprettyxml(indent="  "))
     except Exception as e:  # xacro raises its own and XML errors; any of them is a bad file here

@@ -247,7 +247,8 @@ class GripperOnChainWarning(UserWarning):
 
 
 #: Link names of a gripper's moving parts (a tip beyond one of them adds its joint to the arm).
-_GRIPPER_LINK = re.compile(r"finger|jaw|gripper|knuckle|claw", re.IGNORECASE)
+#: Not "gripper": that is the gripper's body, which the wrist turns (the arm's own last link).
+_GRIPPER_LINK = re.compile(r"finger|jaw|knuckle|claw", re.IGNORECASE)
 
 
 def _warn_gripper_on_chain(chain: list[UrdfJoint], base_link: str, tip_link: str) -> None:

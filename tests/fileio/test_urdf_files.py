@@ -68,7 +68,32 @@ def test_xacro_without_the_package_says_how_to_expand_it(tmp_path, monkeypatch, 
     with pytest.raises(RobotFileError) as e:
         load_robot(robot_file(tmp_path, name, XACRO))  # by suffix, or by the namespace of a .urdf
     msg = str(e.value)
-    assert f"xacro {name} > arm.urdf" in msg and "optdesign-calib[xacro]" in msg and "\n" not in msg
+    out = "arm.expanded.urdf" if name == "arm.urdf" else "arm.urdf"  # never over the input
+    assert f"xacro {name} > {out}" in msg and "optdesign-calib[xacro]" in msg and "\n" not in msg
+
+
+def test_a_urdf_declaring_the_xacro_namespace_without_xacro_elements_is_plain(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "xacro", None)  # plain URDF needs no xacro
+    plain = PLAIN.replace('<robot name="arm">', '<robot name="arm" xmlns:xacro="http://www.ros.org/wiki/xacro">')
+    assert plain != PLAIN
+    m = load_robot(robot_file(tmp_path, "arm.urdf", plain))
+    assert same_robot(m, urdf_model(PLAIN, "world", "l2", measurement="pose", name="arm"))
+
+
+def test_example_robot_data_urdfs_declaring_xacro_load_without_it(tmp_path, monkeypatch):
+    from importlib import metadata
+
+    try:
+        files = [f for f in metadata.files("example-robot-data") or [] if str(f).endswith(".urdf")]
+    except metadata.PackageNotFoundError:
+        pytest.skip("example-robot-data is not installed")
+    declaring = [Path(str(f.locate())) for f in files if "xmlns:xacro" in Path(str(f.locate())).read_text()[:4096]]
+    assert declaring
+    monkeypatch.setitem(sys.modules, "xacro", None)
+    from optdesign.io.urdf_files import read_urdf_text
+
+    for path in declaring:  # each one is read as the plain URDF it is (the same text back)
+        assert read_urdf_text(path, "t") == path.read_text()
 
 
 def test_mimic_joint_off_the_chain_is_ignored(tmp_path):

@@ -146,3 +146,68 @@ def test_lowest_point_of_each_primitive_is_coal_s_halfspace_depth(make: str) -> 
         else:
             assert low >= -1e-9
     assert checked > 10
+
+
+def _cube_stl(path: Path, half: float) -> None:
+    """An ASCII STL of the cube [-half, half]^3 (12 triangles)."""
+    c = np.array([[x, y, z] for x in (-half, half) for y in (-half, half) for z in (-half, half)])
+    faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
+             (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+    lines = ["solid cube"]
+    for f in faces:
+        lines += ["facet normal 0 0 0", "outer loop"] + [f"vertex {c[i][0]} {c[i][1]} {c[i][2]}" for i in f]
+        lines += ["endloop", "endfacet"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines + ["endsolid cube"]) + "\n")
+
+
+def _mesh_urdf(folder: Path) -> Path:
+    """ur5.urdf with balls on the links and a package:// cube mesh on the forearm."""
+    folder.mkdir(parents=True, exist_ok=True)
+    urdf = _sphere_urdf(folder)
+    text = urdf.read_text().replace(
+        '<sphere radius="0.06"/></geometry></collision></link>',
+        '<sphere radius="0.06"/></geometry></collision><collision><origin xyz="0.2 0 0"/><geometry>'
+        '<mesh filename="package://mypkg/meshes/cube.stl"/></geometry></collision></link>', 1)
+    assert "package://mypkg" in text
+    urdf.write_text(text)
+    return urdf
+
+
+def _robot_toml(folder: Path, urdf: Path, extra: str = "") -> Path:
+    path = folder / "robot.toml"
+    path.write_text(f'[robot]\nname = "arm"\nkind = "urdf"\nurdf = "{urdf}"\nbase_link = "base_link"\n'
+                    'tip_link = "tool0"\n[measurement]\nkind = "position"\nnoise_std_m = 5e-5\n'
+                    'markers_m = [[0.05, 0.0, 0.03]]\n[parameters]\nbase = true\ntool = true\n'
+                    'identifiable = true\n[[constraints.plane]]\nname = "floor"\npoint_m = [0, 0, 0]\n'
+                    'normal = [0, 0, 1]\n[constraints.self_collision]\nuse_collision_geometry = true\n'
+                    + extra)
+    return path
+
+
+def test_package_meshes_resolve_without_ros(tmp_path, monkeypatch):
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    _cube_stl(tmp_path / "root" / "mypkg" / "meshes" / "cube.stl", 0.05)
+    # beside its package: found through the URDF's parents
+    urdf = _mesh_urdf(tmp_path / "root" / "mypkg" / "urdf")
+    model = optdesign.load_robot(_robot_toml(tmp_path, urdf))
+    meshes = model.cell.self_collision.meshes
+    cube = meshes.shape_names.index("forearm_link_1")
+    # the floor against the cube: its lowest corner (the cube's eight corners placed by the
+    # forearm's frame, which is the arm point after the elbow in the model's own kinematics)
+    q = model.random_poses(50, np.random.default_rng(2))
+    R, t = meshes.placements(model, q)
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * 0.05
+    low = (np.einsum("mij,kj->mki", R[:, cube], corners) + t[:, cube, None, :])[..., 2].min(axis=1)
+    got = meshes.plane_gaps(model, q, np.zeros(3), np.array([0.0, 0.0, 1.0]))[:, cube]
+    np.testing.assert_allclose(got, low, rtol=0, atol=1e-7)  # STL vertices are float32
+    assert (low < 0).any() and (low > 0).any()
+    # elsewhere: one line naming the mesh; found again with package_dirs
+    other = _mesh_urdf(tmp_path / "elsewhere")
+    with pytest.raises(RobotFileError, match="package://mypkg/meshes/cube.stl") as e:
+        optdesign.load_robot(_robot_toml(tmp_path, other))
+    assert "\n" not in str(e.value) and "package_dirs" in str(e.value)
+    again = optdesign.load_robot(_robot_toml(tmp_path, other, 'package_dirs = ["root"]\n'))
+    assert "forearm_link_1" in again.cell.self_collision.meshes.shape_names
+    with pytest.raises(RobotFileError, match="package_dirs folder .*nowhere does not exist"):
+        optdesign.load_robot(_robot_toml(tmp_path, other, 'package_dirs = ["nowhere"]\n'))

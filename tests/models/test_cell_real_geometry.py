@@ -206,3 +206,15 @@ def test_designed_plan_is_feasible_by_pinocchio_and_coal(name: str, tmp_path: Pa
     assert res.plan.q.shape == (20, model.n_joints)
     bad = [k for k, row in enumerate(res.plan.q) if (lambda c: c[0] or c[1] > 0)(ref.check(row))]
     assert bad == []
+
+
+def test_a_copied_urdf_finds_example_robot_data_s_meshes(tmp_path: Path, monkeypatch) -> None:
+    """``package://example-robot-data/...`` meshes of a URDF copied elsewhere, without ROS_PACKAGE_PATH."""
+    from optdesign.cell.collision import UrdfCollision
+
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    urdf = tmp_path / "ur10.urdf"
+    urdf.write_text((ROBOTS / ARMS["ur10"][0]).read_text())
+    col = UrdfCollision(urdf=urdf, srdf=None, skip_adjacent=1, joint_names=("shoulder_pan_joint",))
+    names = [o.name for o in Reference("ur10", ("shoulder_pan_joint",)).geom.geometryObjects]
+    assert col.n_pairs > 0 and [o.name for o in col._build()["geom"].geometryObjects] == names

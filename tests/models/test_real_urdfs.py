@@ -165,3 +165,21 @@ def test_a_gripper_finger_as_tip_warns_naming_the_chains_joints(tmp_path: Path) 
     with warnings.catch_warnings():
         warnings.simplefilter("error", GripperOnChainWarning)
         assert load_robot(path).joint_names == tuple(arm)
+
+
+def test_the_wrist_turning_the_gripper_body_is_no_gripper_joint(tmp_path: Path) -> None:
+    """SO-100: wrist_roll turns the link named 'gripper' (the gripper's body); only the jaw joint warns."""
+    from optdesign.models.urdf import GripperOnChainWarning
+
+    urdf = ROBOTS / "so_arm_description/urdf/so100.urdf"
+    path = tmp_path / "so100.toml"
+    base = (f'[robot]\nname = "so100"\nkind = "urdf"\nurdf = "{urdf}"\nbase_link = "base"\n'
+            '[measurement]\nkind = "position"\nmarkers_m = [[0.0, 0.0, 0.05]]\nnoise_std_m = 5e-5\n'
+            '[parameters]\nbase = true\ntool = true\nidentifiable = false\n')
+    path.write_text(base.replace('base_link = "base"\n', 'base_link = "base"\ntip_link = "gripper"\n'))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GripperOnChainWarning)
+        assert load_robot(path).joint_names[-1] == "wrist_roll"
+    path.write_text(base.replace('base_link = "base"\n', 'base_link = "base"\ntip_link = "jaw"\n'))
+    with pytest.warns(GripperOnChainWarning, match='joint gripper moves the gripper link jaw: set tip_link = "gripper"'):
+        load_robot(path)
