@@ -10,12 +10,12 @@ pinocchio and coal when their parts are used.
 
 from __future__ import annotations
 
-from .core import Cell, MarkerBox, Plane, SelfCollision, Tracker
+from .core import Cell, KeepOut, MarkerBox, Plane, SelfCollision, Tracker
 from .kinematics import Skeleton, skeleton_of
 from .parse import CONSTRAINT_KEYS, parse_constraints
 from .report import CellReport, cell_report
 from .violations import FEASIBILITY_TOL, Violations
 
-__all__ = ["Cell", "Plane", "MarkerBox", "Tracker", "SelfCollision", "Skeleton", "skeleton_of",
+__all__ = ["Cell", "Plane", "KeepOut", "MarkerBox", "Tracker", "SelfCollision", "Skeleton", "skeleton_of",
            "parse_constraints", "CONSTRAINT_KEYS", "Violations", "FEASIBILITY_TOL",
            "CellReport", "cell_report"]

@@ -11,6 +11,9 @@ by at most ``sum_j L[t, j] |dq_j|``:
   radius and the plane's clearance (the capsule's gap is the smaller of its two ends'); it
   moves at most at the speed of that point, ``L[t, j]`` the point's speed per joint;
 * the marker against a marker plane: its signed distance minus the clearance, likewise;
+* a moving capsule against a keep-out box or cylinder: the smallest signed distance of its
+  axis minus its radius and the clearance; it moves at most at the speed of the capsule's
+  faster end point (a point's velocity is linear along the segment);
 * a pair of capsules: the distance of their axes minus both radii. A joint that moves both
   (or neither) moves them rigidly together and leaves the distance; one that moves only
   the later one changes it at most by the speed of that capsule's faster end point;
@@ -32,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .geometry import plane_distance, segment_segment_distance
+from .keepout import segment_sdf_min
 from .kinematics import arm_points
 
 __all__ = ["move_gaps", "gap_levers"]
@@ -52,7 +56,7 @@ def move_gaps(cell: Any, model: Any, q: NDArray[np.float64]) -> NDArray[np.float
     cols: list[NDArray[np.float64]] = []
     m = q.shape[0]
     pairs = _capsule_pairs(cell)
-    if cell.planes or pairs.size:
+    if cell.planes or cell.keepouts or pairs.size:
         P, _ = arm_points(model, q, cell.skeleton)
         r, seg = cell.link_radius, np.flatnonzero(cell.skeleton.moving)
         for pl in cell.planes:
@@ -62,6 +66,8 @@ def move_gaps(cell: Any, model: Any, q: NDArray[np.float64]) -> NDArray[np.float
                 continue
             cols.append(D[:, seg] - r[seg] - pl.clearance)  # the near end of each moving capsule
             cols.append(D[:, seg + 1] - r[seg] - pl.clearance)  # ... and the far end
+        for vol in cell.keepouts:
+            cols.append(segment_sdf_min(vol, P[:, seg], P[:, seg + 1]) - r[seg] - vol.clearance)
         if pairs.size:
             i, j = pairs[:, 0], pairs[:, 1]
             d = segment_segment_distance(P[:, i], P[:, i + 1], P[:, j], P[:, j + 1])
@@ -91,13 +97,14 @@ def gap_levers(cell: Any, model: Any, n_poses: int = 64, seed: int = 0, margin: 
     q = model.random_poses(n_poses, np.random.default_rng(seed))
     rows: list[NDArray[np.float64]] = []
     pairs = _capsule_pairs(cell)
-    if cell.planes or pairs.size:
+    if cell.planes or cell.keepouts or pairs.size:
         L = point_levers(cell, model, q, margin)
         seg = np.flatnonzero(cell.skeleton.moving)
         for pl in cell.planes:
             rows += [L[-1:]] if pl.applies_to == "marker" else [L[seg], L[seg + 1]]
+        seg_lev = np.maximum(L[:-1], L[1:])  # a capsule's points move no faster than its faster end
+        rows += [seg_lev[seg] for _ in cell.keepouts]
         if pairs.size:
-            seg_lev = np.maximum(L[:-1], L[1:])  # a capsule's points move no faster than its faster end
             moved = seg_lev > 0
             i, j = pairs[:, 0], pairs[:, 1]
             rows.append(np.where(moved[i] & ~moved[j], seg_lev[i], 0.0)

@@ -17,10 +17,11 @@ from numpy.typing import NDArray
 from .._validation import readonly
 from ..errors import InvalidInputError
 from .geometry import plane_distance, segment_segment_distance
+from .keepout import KeepOut, segment_sdf_min
 from .kinematics import Skeleton, arm_points, end_rotation
 from .violations import FEASIBILITY_TOL, Violations
 
-__all__ = ["Plane", "MarkerBox", "Tracker", "SelfCollision", "Cell"]
+__all__ = ["Plane", "MarkerBox", "Tracker", "SelfCollision", "Cell", "KeepOut"]
 
 
 def _poses(model: Any, q: Any) -> NDArray[np.float64]:
@@ -121,6 +122,8 @@ class Cell:
     marker_box : MarkerBox or None
     tracker : Tracker or None
     self_collision : SelfCollision or None
+    keepouts : tuple of KeepOut
+        Boxes and cylinders the moving capsules keep clear of.
     """
 
     skeleton: Skeleton
@@ -130,12 +133,14 @@ class Cell:
     marker_box: MarkerBox | None = None
     tracker: Tracker | None = None
     self_collision: SelfCollision | None = None
+    keepouts: tuple[KeepOut, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "link_radius", readonly(np.asarray(self.link_radius, dtype=float)))
         if self.joint_margin is not None:
             object.__setattr__(self, "joint_margin", readonly(np.asarray(self.joint_margin, dtype=float)))
         object.__setattr__(self, "planes", tuple(self.planes))
+        object.__setattr__(self, "keepouts", tuple(self.keepouts))
 
     # -- the feasible joint box ----------------------------------------------------------------
     def joint_bounds(self, model: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -153,7 +158,7 @@ class Cell:
     @property
     def needs_points(self) -> bool:
         """Whether any part needs the arm's points (everything but the joint margins)."""
-        return bool(self.planes or self.marker_box or self.tracker or
+        return bool(self.planes or self.keepouts or self.marker_box or self.tracker or
                     (self.self_collision is not None and self.self_collision.meshes is None))
 
     # -- the exact check -----------------------------------------------------------------------
@@ -280,6 +285,12 @@ class Cell:
             gap = np.where(moving[None, :], gap, np.inf)
             k = np.argmin(gap, axis=1)
             cols.append((pl.name, "m", -gap[np.arange(q.shape[0]), k], k, seg_names))
+        for vol in self.keepouts:
+            gap = segment_sdf_min(vol, P[:, :-1], P[:, 1:], screen=r[None, :] + vol.clearance) - r[None, :] \
+                - vol.clearance  # a gap > 0 (no violation) need not be exact
+            gap = np.where(moving[None, :], gap, np.inf)
+            k = np.argmin(gap, axis=1)
+            cols.append((vol.name, "m", -gap[np.arange(q.shape[0]), k], k, seg_names))
         if self.marker_box is not None:
             b = self.marker_box
             out = np.maximum(np.maximum(b.lower - marker, marker - b.upper), 0.0)
@@ -374,6 +385,7 @@ class Cell:
         for pl in self.planes:
             out.append(f"plane {pl.name}: {pl.applies_to} kept {pl.clearance:g} m on the side of "
                        f"normal {np.round(pl.normal, 3).tolist()}")
+        out += [vol.describe() for vol in self.keepouts]
         if self.marker_box is not None:
             out.append(f"marker box {self.marker_box.lower.tolist()} .. {self.marker_box.upper.tolist()} m")
         if self.tracker is not None:

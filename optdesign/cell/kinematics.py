@@ -6,6 +6,12 @@ pose (a DH base and the first joint's origin, a marker on the flange) are merged
 segments, one capsule each, have positive length; segments whose two ends never move (the
 base column) are *fixed*: planes do not apply to them, and they count in self-collision and
 line of sight only against moving segments.
+
+An arm whose shoulder is offset from the first axis (a DH ``a1 != 0``: most industrial arms)
+would join the mount to the shoulder by one slanted capsule turning with the first joint,
+which touches the table the arm stands on at every pose. A *column* point is put between
+them instead: the foot on the first axis of the first moving point. The base-column segment
+is fixed (the column, along the axis), the column-shoulder one moves (the shoulder offset).
 """
 
 from __future__ import annotations
@@ -101,6 +107,9 @@ class Skeleton:
         Largest length of each segment over the joint ranges (constant for revolute links).
     n_raw : int
         Number of points ``joint_positions`` returns (checked on every use).
+    column : ndarray (3,) or None
+        The column point (base frame, fixed), inserted before kept point ``column_at``;
+        ``names``, ``fixed_points`` and ``max_lengths`` count it.
     """
 
     keep: NDArray[np.int64]
@@ -109,11 +118,20 @@ class Skeleton:
     max_lengths: NDArray[np.float64]
     n_raw: int
     n_joints: int
+    column: NDArray[np.float64] | None = None
+    column_at: int = -1
 
     @property
     def n_segments(self) -> int:
         """Number of segments (capsules)."""
-        return len(self.keep) - 1
+        return len(self.names) - 1
+
+    def with_column(self, P: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The kept points ``P`` (m, K, 3) with the column point inserted (when there is one)."""
+        if self.column is None:
+            return P
+        col = np.broadcast_to(self.column, (P.shape[0], 1, 3))
+        return np.concatenate([P[:, :self.column_at], col, P[:, self.column_at:]], axis=1)
 
     @property
     def moving(self) -> NDArray[np.bool_]:
@@ -143,10 +161,51 @@ def skeleton_of(model: Any, n_samples: int = 64, seed: int = 0) -> Skeleton:
             if np.max(np.linalg.norm(P[:, i + 1] - P[:, i], axis=-1)) > _SAME] + [k - 1]
     keep_arr = np.asarray(keep, dtype=int)
     Pk = P[:, keep_arr]
+    kept_names = [names[i] for i in keep]
+    column, at = _column(model, q, Pk, keep_arr)
+    if column is not None:
+        Pk = np.concatenate([Pk[:, :at], np.broadcast_to(column, (Pk.shape[0], 1, 3)), Pk[:, at:]], axis=1)
+        kept_names.insert(at, "column")
     fixed = np.max(np.linalg.norm(Pk - Pk[:1], axis=-1), axis=0) <= _SAME
     lengths = np.linalg.norm(np.diff(Pk, axis=1), axis=-1)
-    return Skeleton(keep=keep_arr, names=tuple(names[i] for i in keep), fixed_points=fixed,
-                    max_lengths=lengths.max(axis=0), n_raw=k, n_joints=lo.size)
+    return Skeleton(keep=keep_arr, names=tuple(kept_names), fixed_points=fixed,
+                    max_lengths=lengths.max(axis=0), n_raw=k, n_joints=lo.size, column=column, column_at=at)
+
+
+def _column(model: Any, q: NDArray[np.float64], Pk: NDArray[np.float64],
+            keep: NDArray[np.int64]) -> tuple[NDArray[np.float64] | None, int]:
+    """The column point and where it goes among the kept points ``Pk`` (m, K, 3), or (None, -1).
+
+    When the first moving point is moved by the first joint alone (the shoulder), the
+    first axis is found from three points of its circle; the column is that point's foot on
+    the axis, when it is off the axis and away from the last fixed point (which, fixed under
+    the first joint, is on it).
+    """
+    if model.n_joints < 1 or model.joint_types[0] != "revolute":
+        return None, -1
+    fixed = np.max(np.linalg.norm(Pk - Pk[:1], axis=-1), axis=0) <= _SAME
+    moving = np.flatnonzero(~fixed)
+    if moving.size == 0 or moving[0] == 0:
+        return None, -1
+    at = int(moving[0])
+    lo, hi = float(model.lower[0]), float(model.upper[0])
+    base = np.asarray(q[0], dtype=float)
+    others = q.copy()
+    others[:, 0] = base[0]
+    if np.ptp(np.asarray(_raw_points(model, others))[:, int(keep[at])], axis=0).max() > _SAME:
+        return None, -1  # the other joints move it too: no fixed foot on the first axis
+    turns = np.repeat(base[None, :], 3, axis=0)
+    turns[:, 0] = lo + (hi - lo) * np.array([0.2, 0.5, 0.8])
+    A, B, C = np.asarray(_raw_points(model, turns))[:, int(keep[at])]
+    axis = np.cross(B - A, C - B)
+    if np.linalg.norm(axis) < 1e-9:
+        return None, -1
+    u = axis / np.linalg.norm(axis)
+    f = Pk[0, at - 1]
+    foot = f + ((A - f) @ u) * u
+    if np.linalg.norm(foot - f) <= 1e-6 or np.linalg.norm(A - foot) <= 1e-6:
+        return None, -1
+    return foot, at
 
 
 def arm_points(model: Any, q: NDArray[np.float64], skel: Skeleton) -> tuple[NDArray[np.float64], Any]:
@@ -156,7 +215,7 @@ def arm_points(model: Any, q: NDArray[np.float64], skel: Skeleton) -> tuple[NDAr
     if P.shape[1] != skel.n_raw or model.n_joints != skel.n_joints:
         raise InvalidInputError(f"The measuring cell was built for another robot than {model.name!r} "
                                 f"({skel.n_raw} arm points expected, got {P.shape[1]}).")
-    return P[:, skel.keep], R
+    return skel.with_column(P[:, skel.keep]), R
 
 
 def end_rotation(model: Any, q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -193,7 +252,10 @@ def symbolic_arm_points(model: Any, q: Any, skel: Skeleton) -> list[Any]:
         P = ca.vertcat(P, ca.DM.zeros(1, P.size2()))
     if P.size2() != skel.n_raw:
         raise InvalidInputError(f"The measuring cell was built for another robot than {model.name!r}.")
-    return [P[:, int(i)] for i in skel.keep]
+    pts = [P[:, int(i)] for i in skel.keep]
+    if skel.column is not None:
+        pts.insert(skel.column_at, ca.DM(skel.column))
+    return pts
 
 
 def symbolic_end_rotation(model: Any, q: Any) -> Any:

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from ..errors import InvalidInputError, RobotFileError
 from ..formats.robot_toml import number, number_list
 from .core import Cell, MarkerBox, Plane, SelfCollision, Tracker
+from .keepout import KeepOut
 from .kinematics import has_end_rotation, skeleton_of
 
 __all__ = ["parse_constraints", "CONSTRAINT_KEYS"]
@@ -24,10 +25,13 @@ __all__ = ["parse_constraints", "CONSTRAINT_KEYS"]
 #: The keys each table accepts.
 CONSTRAINT_KEYS: dict[str, set[str]] = {
     "constraints": {"joint_margin_deg", "joint_margin_m", "link_radius_m", "plane", "marker_box",
-                    "tracker", "self_collision"},
+                    "tracker", "self_collision", "box", "cylinder"},
+    "box": {"name", "min_m", "max_m", "clearance_m"},
+    "cylinder": {"name", "base_m", "axis", "radius_m", "length_m", "clearance_m"},
     "plane": {"name", "point_m", "normal", "clearance_m", "applies_to"},
     "marker_box": {"min_m", "max_m"},
-    "tracker": {"position_m", "range_m", "max_incidence_deg", "marker_axis", "line_of_sight"},
+    "tracker": {"position_m", "range_m", "max_incidence_deg", "incidence_margin_deg", "marker_axis",
+                "line_of_sight"},
     "self_collision": {"skip_adjacent", "use_collision_geometry", "srdf", "urdf", "package_dirs"},
 }
 
@@ -144,13 +148,19 @@ def _tracker(tab: dict[str, Any], model: Any, where: str) -> Tracker:
                                  f"farthest; got {val!r}.")
         rng = (float(lo), float(hi))
     inc = None
+    if "incidence_margin_deg" in tab and "max_incidence_deg" not in tab:
+        raise RobotFileError(f"{where}: 'incidence_margin_deg' needs max_incidence_deg.")
     if "max_incidence_deg" in tab:
         deg = number(tab["max_incidence_deg"], "max_incidence_deg", where)
         if not 0 < deg <= 180:
             raise RobotFileError(f"{where}: 'max_incidence_deg' must be in (0, 180]; got {deg:g}.")
         if not has_end_rotation(model):
             raise RobotFileError(f"{where}: robot {model.name!r} has no end frame for max_incidence_deg.")
-        inc = math.radians(deg)
+        margin = number(tab.get("incidence_margin_deg", 0.0), "incidence_margin_deg", where)
+        if not 0 <= margin < deg:
+            raise RobotFileError(f"{where}: 'incidence_margin_deg' must be >= 0 and below max_incidence_deg "
+                                 f"({deg:g}); got {margin:g}.")
+        inc = math.radians(deg - margin)  # the poses keep the margin inside the tracker's limit
     axis = _vec3(tab.get("marker_axis", [0.0, 0.0, 1.0]), "marker_axis", where)
     if np.linalg.norm(axis) < 1e-12:
         raise RobotFileError(f"{where}: 'marker_axis' is a zero vector; give the reflector's axis.")
@@ -159,6 +169,49 @@ def _tracker(tab: dict[str, Any], model: Any, where: str) -> Tracker:
         raise RobotFileError(f"{where}: 'line_of_sight' must be true or false; got {los!r}.")
     return Tracker(position=pos, range_m=rng, max_incidence=inc, marker_axis=axis / np.linalg.norm(axis),
                    line_of_sight=los)
+
+
+def _keepout(tab: Any, kind: str, k: int, where: str) -> KeepOut:
+    if not isinstance(tab, dict):
+        raise RobotFileError(f"{where}: each [[constraints.{kind}]] must be a table.")
+    _keys(tab, kind, where)
+    name = tab.get("name", f"{kind} {k + 1}")
+    if not isinstance(name, str) or not name:
+        raise RobotFileError(f"{where}: {kind} 'name' must be a non-empty string.")
+    need = ("min_m", "max_m") if kind == "box" else ("base_m", "radius_m", "length_m")
+    for key in need:
+        if key not in tab:
+            raise RobotFileError(f"{where}: {kind} {name!r} needs '{key}'.")
+    clearance = number(tab.get("clearance_m", 0.0), "clearance_m", where)
+    if clearance < 0:
+        raise RobotFileError(f"{where}: {kind} {name!r}: 'clearance_m' must be >= 0; got {clearance:g}.")
+    if kind == "box":
+        lo, hi = _vec3(tab["min_m"], "min_m", where), _vec3(tab["max_m"], "max_m", where)
+        if np.any(lo >= hi):
+            c = "xyz"[int(np.flatnonzero(lo >= hi)[0])]
+            raise RobotFileError(f"{where}: box {name!r}: min_m must be below max_m in {c}.")
+        return KeepOut(name=name, kind="box", clearance=clearance, lower=lo, upper=hi)
+    axis = _vec3(tab.get("axis", [0.0, 0.0, 1.0]), "axis", where)
+    if np.linalg.norm(axis) < 1e-12:
+        raise RobotFileError(f"{where}: cylinder {name!r} has a zero axis.")
+    radius, length = number(tab["radius_m"], "radius_m", where), number(tab["length_m"], "length_m", where)
+    if radius <= 0 or length <= 0:
+        raise RobotFileError(f"{where}: cylinder {name!r}: 'radius_m' and 'length_m' must be > 0.")
+    return KeepOut(name=name, kind="cylinder", clearance=clearance, base=_vec3(tab["base_m"], "base_m", where),
+                   axis=axis / np.linalg.norm(axis), radius=radius, length=length)
+
+
+def _keepouts(table: dict[str, Any], taken: list[str], where: str) -> tuple[KeepOut, ...]:
+    out = []
+    for kind in ("box", "cylinder"):
+        val = table.get(kind, [])
+        for k, tab in enumerate([val] if isinstance(val, dict) else val if isinstance(val, list) else [None]):
+            out.append(_keepout(tab, kind, k, where))
+    names = taken + [v.name for v in out]
+    dup = next((n for n in names if names.count(n) > 1), None)
+    if dup is not None:
+        raise RobotFileError(f"{where}: two planes or keep-out volumes are named {dup!r}.")
+    return tuple(out)
 
 
 def _robot_file(where: str, robot_file: str | Path | None) -> Path | None:
@@ -230,11 +283,12 @@ def parse_constraints(table: dict[str, Any], model: Any, where: str, *,
     names = [p.name for p in planes]
     if len(set(names)) != len(names):
         raise RobotFileError(f"{where}: two planes are named {next(n for n in names if names.count(n) > 1)!r}.")
+    keepouts = _keepouts(table, names, where)
     box = _sub(table, "marker_box", where)
     trk = _sub(table, "tracker", where)
     sc = _sub(table, "self_collision", where)
     cell = Cell(skeleton=skel, link_radius=radius, joint_margin=_margin(table, model, where),
-                planes=planes, marker_box=None if box is None else _marker_box(box, where),
+                planes=planes, keepouts=keepouts, marker_box=None if box is None else _marker_box(box, where),
                 tracker=None if trk is None else _tracker(trk, model, where),
                 self_collision=None if sc is None else _self_collision(
                     sc, model, where, _robot_file(where, robot_file)))

@@ -7,6 +7,9 @@ For one symbolic pose ``q`` the rows ``lbg <= g(q) <= ubg`` are:
   end point, so these rows are the exact constraint.
 * planes (marker), the marker box, the tracker range (on squared distances) and the
   incidence (``a . v >= cos(max) |v|``): exact, smooth where the marker is off the tracker.
+* keep-out boxes and cylinders: the squared distance outside the volume (C1) of the balls
+  of a sphere chain on each moving capsule, >= (ball radius + clearance)^2 (a capsule of
+  radius 0 gets balls of at most 1 cm);
 * line of sight and self-collision by sphere chains: the balls of radius
   ``R = sqrt(r^2 + (h/2)^2)`` centred ``h`` apart along a capsule cover it, so keeping every
   ball clear of the other segment (by its radius) keeps the capsule clear. The squared
@@ -78,6 +81,7 @@ def constraint_rows(cell: Any, model: Any, q: Any, inflation: float = 1.1) -> li
             if touching:
                 rad = max(float(r[s]) for s in touching)
                 rows.append((pl.name, ca.dot(n, P[k] - p0) - pl.clearance - rad, 0.0, _INF))
+    rows += _keepout_rows(cell, P, inflation, ca)
     if cell.marker_box is not None:
         for i, c in enumerate("xyz"):
             rows.append(("marker_box", marker[i], float(cell.marker_box.lower[i]),
@@ -86,6 +90,25 @@ def constraint_rows(cell: Any, model: Any, q: Any, inflation: float = 1.1) -> li
         rows += _tracker_rows(cell, model, q, P, inflation, ca)
     if sc is not None and sc.meshes is None:
         rows += _self_collision_rows(cell, P, inflation, ca)
+    return rows
+
+
+#: m: the largest ball radius covering a capsule of radius 0 (a line) in the keep-out rows.
+_LINE_BALL = 0.01
+
+
+def _keepout_rows(cell: Any, P: list[Any], inflation: float, ca: Any) -> list[tuple[str, Any, float, float]]:
+    r, lengths, moving = np.asarray(cell.link_radius), cell.skeleton.max_lengths, cell.skeleton.moving
+    rows: list[tuple[str, Any, float, float]] = []
+    for vol in cell.keepouts:
+        for s in np.flatnonzero(moving):
+            count, R = sphere_chain(float(lengths[s]), float(r[s]), inflation)
+            if count == 0:  # a line: balls of at most _LINE_BALL along it
+                count = max(2, int(math.ceil(float(lengths[s]) / (2 * _LINE_BALL))) + 1)
+                R = float(lengths[s]) / (count - 1) / 2.0
+            for i in range(count):
+                c = P[s] + (i / (count - 1)) * (P[s + 1] - P[s])
+                rows.append((vol.name, vol.symbolic_dist2(c, ca), (R + vol.clearance) ** 2, _INF))
     return rows
 
 

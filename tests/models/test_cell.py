@@ -190,6 +190,18 @@ def test_sampling_names_the_constraint_that_rejects_most():
     ({"link_radius_m": -0.1}, "link_radius_m' must be >= 0"),
     ({"self_collision": {"skip_adjacent": -1}}, "skip_adjacent"),
     ({"self_collision": {"srdf": "x.srdf"}}, "needs use_collision_geometry = true"),
+    ({"self_collision": {"package_dirs": ["m"]}}, "'package_dirs' needs use_collision_geometry = true"),
+    ({"box": [{"min_m": [0, 0, 0]}]}, "box 'box 1' needs 'max_m'"),
+    ({"box": [{"min_m": [0, 0, 1], "max_m": [1, 1, 1]}]}, "min_m must be below max_m in z"),
+    ({"box": [{"min_m": [0, 0, 0], "max_m": [1, 1, 1], "size": 1}]}, r"unknown key\(s\) size in \[constraints.box\]"),
+    ({"cylinder": [{"base_m": [0, 0, 0], "radius_m": 0.1}]}, "needs 'length_m'"),
+    ({"cylinder": [{"base_m": [0, 0, 0], "radius_m": 0, "length_m": 1}]}, "must be > 0"),
+    ({"cylinder": [{"base_m": [0, 0, 0], "radius_m": 1, "length_m": 1, "axis": [0, 0, 0]}]}, "zero axis"),
+    ({"plane": [{"name": "f", "point_m": [0, 0, 0], "normal": [0, 0, 1]}],
+      "box": [{"name": "f", "min_m": [0, 0, 0], "max_m": [1, 1, 1]}]}, "named 'f'"),
+    ({"tracker": {"position_m": [1, 0, 0], "incidence_margin_deg": 1}}, "needs max_incidence_deg"),
+    ({"tracker": {"position_m": [1, 0, 0], "max_incidence_deg": 10, "incidence_margin_deg": 10}},
+     "incidence_margin_deg' must be >= 0 and below"),
 ])
 def test_bad_tables_are_one_line_errors(table, match):
     with pytest.raises(RobotFileError, match=match) as e:
@@ -272,7 +284,8 @@ def test_the_documented_format_loads(tmp_path):
     path.write_text(robot + "\n" + blocks[0])
     m = load_robot(path)
     assert [p.name for p in m.cell.planes] == ["floor"]
-    assert m.cell.tracker.max_incidence == pytest.approx(math.radians(30))
+    assert m.cell.tracker.max_incidence == pytest.approx(math.radians(30 - 2))  # less the margin
+    assert [(v.name, v.kind) for v in m.cell.keepouts] == [("fixture", "box"), ("tripod", "cylinder")]
     assert np.allclose(m.cell.joint_margin, math.radians(5))
     import tomllib
 
@@ -333,3 +346,38 @@ def test_wrong_pose_shape_is_one_line():
         m.cell.feasible(m, np.zeros((2, 5)))
     with pytest.raises(InvalidInputError, match="array of numbers"):
         m.cell.violations(m, [["a"] * 6])
+
+
+def test_incidence_margin_keeps_the_poses_inside_the_limit():
+    """incidence_margin_deg: the same poses as a limit smaller by the margin, none within it of the limit."""
+    m = load_example("fanuc-lrmate200id-cell")
+    t = m.cell.tracker
+    assert t.max_incidence == pytest.approx(np.radians(45 - 2))
+    q = m.cell.sample_feasible(m, 200, np.random.default_rng(0))
+    from optdesign.cell.kinematics import arm_points, end_rotation
+
+    P, _ = arm_points(m, q, m.cell.skeleton)
+    v = t.position - P[:, -1]
+    axis = end_rotation(m, q) @ t.marker_axis
+    angle = np.degrees(np.arccos(np.einsum("mi,mi->m", axis, v) / np.linalg.norm(v, axis=1)))
+    assert angle.max() <= 43 + 1e-6 and angle.max() > 40  # the margin holds, and the limit is reached
+
+
+def test_keepout_distance_is_the_brute_force_minimum():
+    """A box and a cylinder against segments: golden section equals dense sampling (convex along t)."""
+    from optdesign.cell import KeepOut
+    from optdesign.cell.keepout import segment_sdf_min
+
+    rng = np.random.default_rng(3)
+    a, b = rng.uniform(-1, 1, (400, 3)), rng.uniform(-1, 1, (400, 3))
+    t = np.linspace(0, 1, 20001)
+    for vol in (KeepOut("b", "box", lower=np.array([-0.2, -0.3, -0.1]), upper=np.array([0.3, 0.2, 0.4])),
+                KeepOut("c", "cylinder", base=np.array([0.1, 0.0, -0.3]), axis=np.array([0.0, 0.6, 0.8]),
+                        radius=0.25, length=0.5)):
+        got = segment_sdf_min(vol, a, b)
+        brute = vol.sdf(a[:, None] + t[None, :, None] * (b - a)[:, None]).min(axis=1)
+        assert np.all(got <= brute + 1e-12)  # a true value of the distance along the segment ...
+        assert np.allclose(got, brute, atol=2e-4)  # ... the smallest, to the sampling's resolution
+        assert (got < 0).any() and (got > 0).any()
+        screened = segment_sdf_min(vol, a, b, screen=0.1)
+        assert np.array_equal(screened > 0.1, got > 0.1) and np.allclose(screened[got <= 0.1], got[got <= 0.1])

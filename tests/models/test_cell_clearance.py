@@ -28,7 +28,7 @@ def _poses(model: optdesign.KinematicModel, k: int, seed: int) -> np.ndarray:
     return np.concatenate([model.cell.sample_feasible(model, k // 2, rng), model.random_poses(k - k // 2, rng)])
 
 
-NAMES = ["ur5-cell", "ur5-cell+roof", "ur5-urdf-cell"]
+NAMES = ["ur5-cell", "ur5-cell+roof", "ur5-urdf-cell", "fanuc-lrmate200id-cell"]
 
 
 @pytest.mark.parametrize("name", NAMES)

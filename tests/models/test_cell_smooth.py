@@ -26,8 +26,10 @@ def _eval(fn, Q):
     return np.array(fn.map(Q.shape[0])(Q.T)).T.reshape(Q.shape[0], -1)
 
 
-@pytest.mark.parametrize("example", ["ur5-cell"])
-def test_smooth_feasible_implies_exact_feasible(example):
+# the industrial cells hold more balls (thicker capsules, keep-out volumes): a little more conservative
+@pytest.mark.parametrize("example, accepted", [("ur5-cell", 0.9), ("fanuc-lrmate200id-cell", 0.8),
+                                               ("abb-irb1600-cell", 0.8)])
+def test_smooth_feasible_implies_exact_feasible(example, accepted):
     m = load_example(example)
     fn, lbg, ubg, names, _, _ = _smooth(m, m.cell)
     lo, hi = m.cell.joint_bounds(m)
@@ -38,10 +40,15 @@ def test_smooth_feasible_implies_exact_feasible(example):
     exact = m.cell.violations(m, Q)
     assert not np.any(smooth_ok & ~exact.feasible)
     # not uselessly conservative: most exactly feasible poses are accepted
-    assert smooth_ok[exact.feasible].mean() > 0.9
+    assert smooth_ok[exact.feasible].mean() > accepted
+    # the keep-out rows (sphere chains) are conservative volume by volume
+    for vol in m.cell.keepouts:
+        rows = np.array([k == vol.name for k in names])
+        ok = np.all(G[:, rows] >= lbg[rows] - 1e-9, axis=1)
+        assert not np.any(ok & (exact.amounts[:, exact.names.index(vol.name)] > 0)), vol.name
     # the rows that are exact (planes on capsule ends, box, range, incidence) agree with the
     # exact check constraint by constraint
-    for name in ("table", "wall", "marker_box", "tracker_range", "incidence"):
+    for name in [n for n in ("table", "wall", "marker_box", "tracker_range", "incidence") if n in exact.names]:
         rows = np.array([k == name for k in names])
         bad = np.any((G[:, rows] < lbg[rows] - 1e-6) | (G[:, rows] > ubg[rows] + 1e-6), axis=1)
         assert np.array_equal(bad, exact.amounts[:, exact.names.index(name)] > 0), name
