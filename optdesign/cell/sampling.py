@@ -39,6 +39,14 @@ def boundary_mix(lo: NDArray[np.float64], hi: NDArray[np.float64], size: int,
     return np.where((kind == 3) & some, near, q)
 
 
+def _nearest(v: Any) -> tuple[float, str]:
+    """The draw of ``v`` whose worst violation is smallest: (that amount, what it violates in words)."""
+    worst = np.where(np.asarray(v.units)[None, :] == "rad", v.amounts * 0.1, v.amounts).max(axis=1)
+    worst = np.where(v.feasible, np.inf, worst)  # (0.1 m per rad: angles and lengths on one scale)
+    k = int(np.argmin(worst))
+    return (float(worst[k]), v.describe(k).split(": ", 1)[1]) if np.isfinite(worst[k]) else (np.inf, "")
+
+
 def sample_feasible(cell: Any, model: Any, n: int, rng: Any = None, *,
                     max_draws: int | None = None) -> NDArray[np.float64]:
     """``n`` poses (n, joints) that satisfy every constraint of ``cell``.
@@ -58,7 +66,9 @@ def sample_feasible(cell: Any, model: Any, n: int, rng: Any = None, *,
     InvalidInputError
         When fewer than ``n`` feasible poses turn up within ``max_draws`` draws; the message
         names the constraint that rejected most of them (line of sight and self-collision are
-        checked, and counted, only on the draws that pass the other constraints).
+        checked, and counted, only on the draws that pass the other constraints), and what
+        the draw nearest to feasible violates, by how much, and where (the segment, the pair
+        of links: ``table by 110 mm (J1-J2)``).
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise InvalidInputError(f"The number of feasible poses to draw must be an integer >= 1; got {n!r}.")
@@ -70,6 +80,7 @@ def sample_feasible(cell: Any, model: Any, n: int, rng: Any = None, *,
     found: list[NDArray[np.float64]] = []
     n_found = drawn = 0
     rejected: dict[str, int] = {}
+    nearest: tuple[float, str] = (np.inf, "")  # the draw closest to feasible, in words
     batch = min(limit, max(4 * int(n), 4096))
     while n_found < n and drawn < limit:
         size = min(batch, limit - drawn)
@@ -83,6 +94,8 @@ def sample_feasible(cell: Any, model: Any, n: int, rng: Any = None, *,
             ok[idx] = v.feasible
             for name, count in v.counts().items():
                 rejected[name] = rejected.get(name, 0) + count
+            if n_found + int(ok.sum()) < n and v.amounts.size:
+                nearest = min(nearest, _nearest(v))
         found.append(q[ok])
         n_found += int(ok.sum())
         drawn += size
@@ -91,6 +104,6 @@ def sample_feasible(cell: Any, model: Any, n: int, rng: Any = None, *,
         raise InvalidInputError(
             f"Only {n_found} of the {n} feasible poses asked were found in {drawn} draws in the cell "
             f"of robot {model.name!r}; the constraint {worst!r} rejected most draws "
-            f"({rejected.get(worst, 0)} of {drawn}): loosen it.")
+            f"({rejected.get(worst, 0)} of {drawn}); the nearest draw violates {nearest[1]}: loosen it.")
     out = np.concatenate(found)[:n]
     return out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import textwrap
 
 from pathlib import Path
@@ -13,7 +14,7 @@ import pytest
 import optdesign
 
 from optdesign import load_example, load_robot
-from optdesign.cell import Cell, cell_report, parse_constraints
+from optdesign.cell import Cell, Plane, cell_report, parse_constraints
 from optdesign.cell.geometry import point_segment_distance, segment_segment_distance
 from optdesign.errors import InvalidInputError, RobotFileError
 from optdesign.models import PlanarModel
@@ -381,3 +382,18 @@ def test_keepout_distance_is_the_brute_force_minimum():
         assert (got < 0).any() and (got > 0).any()
         screened = segment_sdf_min(vol, a, b, screen=0.1)
         assert np.array_equal(screened > 0.1, got > 0.1) and np.allclose(screened[got <= 0.1], got[got <= 0.1])
+
+
+def test_no_feasible_pose_names_the_nearest_draw_s_constraint_segment_and_amount():
+    import dataclasses
+
+    m = load_example("fanuc-lrmate200id-cell")
+    high = Plane("shelf", np.array([0.0, 0.0, 0.45]), np.array([0.0, 0.0, 1.0]), 0.0, "robot")
+    cell = dataclasses.replace(m.cell, planes=(high,), keepouts=(), tracker=None, self_collision=None)
+    with pytest.raises(InvalidInputError) as e:
+        cell.sample_feasible(m, 5, 0, max_draws=3000)
+    msg = str(e.value)
+    got = re.search(r"the nearest draw violates shelf by ([0-9.]+) mm \(([^)]+)\)", msg)
+    assert got and "\n" not in msg, msg
+    # the column-J2 segment sits at 330 mm - radius 70 mm at every pose: 190 mm below the shelf at best
+    assert got.group(2) in m.cell.skeleton.segment_names() and float(got.group(1)) >= 190 - 1e-6
