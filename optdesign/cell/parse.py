@@ -75,6 +75,23 @@ def _per(val: Any, key: str, count: int, what: str, where: str, *, minimum: floa
     return arr
 
 
+def _radii(val: Any, seg: list[str], where: str) -> NDArray[np.float64]:
+    """``link_radius_m``: a number, a list (one per segment), or a table by segment name with an
+    optional ``default`` (``{ "J1-column" = 0.09, default = 0.05 }``)."""
+    if not isinstance(val, dict):
+        return _per(val, "link_radius_m", len(seg), f"segments ({', '.join(seg)})", where)
+    unknown = sorted(set(val) - set(seg) - {"default"})
+    if unknown:
+        raise RobotFileError(f"{where}: 'link_radius_m' names no segment {', '.join(map(repr, unknown))}; "
+                             f"the segments: {', '.join(seg)} (or default).")
+    missing = [s for s in seg if s not in val]
+    if missing and "default" not in val:
+        raise RobotFileError(f"{where}: 'link_radius_m' gives no radius for {', '.join(missing)}; "
+                             "add them or a default.")
+    return np.concatenate([_per(val.get(s, val.get("default")), f"link_radius_m {s}", 1, "segment", where)
+                           for s in seg])
+
+
 def _margin(tab: dict[str, Any], model: Any, where: str) -> NDArray[np.float64] | None:
     n = model.n_joints
     rev = np.array([t == "revolute" for t in model.joint_types])
@@ -272,8 +289,7 @@ def parse_constraints(table: dict[str, Any], model: Any, where: str, *,
     except InvalidInputError as e:  # a model without arm points: say where the cell came from
         raise RobotFileError(f"{where}: {e}") from None
     seg = skel.segment_names()
-    radius = _per(table.get("link_radius_m", 0.0), "link_radius_m", skel.n_segments,
-                  f"segments ({', '.join(seg)})", where)
+    radius = _radii(table.get("link_radius_m", 0.0), seg, where)
     planes_val = table.get("plane", [])
     if isinstance(planes_val, dict):
         planes_val = [planes_val]

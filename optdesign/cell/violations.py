@@ -46,7 +46,9 @@ class Violations:
     labels: tuple[tuple[str, ...], ...]
 
     def __post_init__(self) -> None:
-        a = np.array(self.amounts, dtype=float).reshape(-1, len(self.names))
+        a = np.array(self.amounts, dtype=float)
+        # (m, 0) for a cell of joint margins or radii alone: reshape(-1, 0) cannot say m
+        a = a.reshape(a.shape[0] if a.ndim == 2 else -1, len(self.names))
         a[~(a > FEASIBILITY_TOL)] = 0.0  # NaN (a failed check) must not read as satisfied
         a[np.isnan(np.asarray(self.amounts, dtype=float).reshape(a.shape))] = np.inf
         object.__setattr__(self, "amounts", readonly(a))

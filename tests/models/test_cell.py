@@ -397,3 +397,22 @@ def test_no_feasible_pose_names_the_nearest_draw_s_constraint_segment_and_amount
     assert got and "\n" not in msg, msg
     # the column-J2 segment sits at 330 mm - radius 70 mm at every pose: 190 mm below the shelf at best
     assert got.group(2) in m.cell.skeleton.segment_names() and float(got.group(1)) >= 190 - 1e-6
+
+
+def test_link_radii_by_segment_name():
+    m = load_example("fanuc-lrmate200id-cell")
+    seg = m.cell.skeleton.segment_names()
+    table = {"plane": [{"point_m": [0, 0, 0.1], "normal": [0, 0, 1]}], "self_collision": {"skip_adjacent": 2}}
+    cell = parse_constraints({**table, "link_radius_m": {"J1-column": 0.09, "column-J2": 0.07, "default": 0.04}},
+                             m, "t")
+    assert cell.link_radius.tolist() == [0.09, 0.07] + [0.04] * (len(seg) - 2)
+    listed = parse_constraints({**table, "link_radius_m": [0.09, 0.07] + [0.04] * (len(seg) - 2)}, m, "t")
+    q = m.random_poses(200, 1)
+    v = cell.violations(m, q)
+    assert np.array_equal(v.amounts, listed.violations(m, q).amounts) and not v.all_feasible
+    assert parse_constraints({"link_radius_m": 0.05}, m, "t").violations(m, q).amounts.shape == (200, 0)
+    with pytest.raises(RobotFileError, match="names no segment 'J9-J10'; the segments: J1-column, column-J2"):
+        parse_constraints({"link_radius_m": {"J9-J10": 0.1, "default": 0.1}}, m, "t")
+    with pytest.raises(RobotFileError, match="no radius for column-J2"):
+        parse_constraints({"link_radius_m": {"J1-column": 0.1, "J2-J3": 0.1, "J3-J4": 0.1, "J4-J6": 0.1,
+                                             "J6-flange": 0.1, "flange-marker": 0.1}}, m, "t")
