@@ -43,9 +43,11 @@ EXTRA_TABLES: dict[str, str] = {
     "constraints": "optdesign.cell:parse_constraints",
     "motion": "optdesign.motion:parse_motion",
     "prior": "optdesign.prior:parse_prior",
+    "controller": "optdesign.io.controller:parse_controller",
 }
 #: The :meth:`KinematicModel.with_setup` argument each optional table fills.
-SETUP_FIELDS: dict[str, str] = {"constraints": "cell", "motion": "motion", "prior": "prior"}
+SETUP_FIELDS: dict[str, str] = {"constraints": "cell", "motion": "motion", "prior": "prior",
+                                "controller": "controller"}
 
 
 def register_kind(kind: str, tables: tuple[str, ...] = ("robot", "measurement", "parameters")

@@ -127,8 +127,13 @@ class KinematicModel(ABC):
         """Prior tolerances on the parameters (:class:`optdesign.prior.Prior`); None: none."""
         return self.__dict__.get("_prior")
 
+    @property
+    def controller(self) -> Any:
+        """The robot controller's joint convention (:class:`optdesign.io.controller.Controller`); None: none."""
+        return self.__dict__.get("_controller")
+
     def with_setup(self, *, cell: Any = _KEEP, motion: Any = _KEEP,
-                   prior: Any = _KEEP) -> "Self":
+                   prior: Any = _KEEP, controller: Any = _KEEP) -> "Self":
         """A shallow copy carrying ``cell`` and / or ``motion`` (an argument not given is kept).
 
         The kinematics are shared with ``self`` (models are immutable); works on frozen
@@ -141,6 +146,8 @@ class KinematicModel(ABC):
             object.__setattr__(new, "_motion", motion)
         if prior is not _KEEP:
             object.__setattr__(new, "_prior", prior)
+        if controller is not _KEEP:
+            object.__setattr__(new, "_controller", controller)
         return new
 
     # -- sizes -----------------------------------------------------------------
