@@ -25,7 +25,7 @@ def _robot(tmp_path: Path, extra: str = TABLE) -> Path:
 
 def test_the_controller_csv_is_sign_times_q_plus_offset(tmp_path: Path) -> None:
     model = load_robot(_robot(tmp_path))
-    plan = optdesign.design(model, 12, method="exchange", seed=0, n_candidates=300).plan
+    plan = optdesign.Plan(q=model.random_poses(12, np.random.default_rng(0)), joint_names=model.joint_names)
     out = save_controller_plan(plan, model, tmp_path / "program.csv")
     lines = out.read_text().splitlines()
     assert lines[0].startswith("# convention: controller") and "joint_sign" in lines[1]

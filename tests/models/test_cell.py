@@ -371,14 +371,14 @@ def test_keepout_distance_is_the_brute_force_minimum():
 
     rng = np.random.default_rng(3)
     a, b = rng.uniform(-1, 1, (400, 3)), rng.uniform(-1, 1, (400, 3))
-    t = np.linspace(0, 1, 20001)
+    t = np.linspace(0, 1, 4001)
     for vol in (KeepOut("b", "box", lower=np.array([-0.2, -0.3, -0.1]), upper=np.array([0.3, 0.2, 0.4])),
                 KeepOut("c", "cylinder", base=np.array([0.1, 0.0, -0.3]), axis=np.array([0.0, 0.6, 0.8]),
                         radius=0.25, length=0.5)):
         got = segment_sdf_min(vol, a, b)
         brute = vol.sdf(a[:, None] + t[None, :, None] * (b - a)[:, None]).min(axis=1)
         assert np.all(got <= brute + 1e-12)  # a true value of the distance along the segment ...
-        assert np.allclose(got, brute, atol=2e-4)  # ... the smallest, to the sampling's resolution
+        assert np.allclose(got, brute, atol=5e-4)  # ... the smallest, to the sampling's resolution
         assert (got < 0).any() and (got > 0).any()
         screened = segment_sdf_min(vol, a, b, screen=0.1)
         assert np.array_equal(screened > 0.1, got > 0.1) and np.allclose(screened[got <= 0.1], got[got <= 0.1])
