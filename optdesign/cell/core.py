@@ -17,10 +17,11 @@ from numpy.typing import NDArray
 from .._validation import readonly
 from ..errors import InvalidInputError
 from .geometry import plane_distance, segment_segment_distance
+from .keepout import KeepOut, segment_sdf_min
 from .kinematics import Skeleton, arm_points, end_rotation
 from .violations import FEASIBILITY_TOL, Violations
 
-__all__ = ["Plane", "MarkerBox", "Tracker", "SelfCollision", "Cell"]
+__all__ = ["Plane", "MarkerBox", "Tracker", "SelfCollision", "Cell", "KeepOut"]
 
 
 def _poses(model: Any, q: Any) -> NDArray[np.float64]:
@@ -124,6 +125,8 @@ class Cell:
         Further tracker stations (``[[constraints.tracker]]``); each pose is checked against
         the station nearest to its marker, the one that measures it.
     self_collision : SelfCollision or None
+    keepouts : tuple of KeepOut
+        Boxes and cylinders the moving capsules keep clear of.
     """
 
     skeleton: Skeleton
@@ -134,12 +137,14 @@ class Cell:
     tracker: Tracker | None = None
     self_collision: SelfCollision | None = None
     stations: tuple[Tracker, ...] = ()
+    keepouts: tuple[KeepOut, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "link_radius", readonly(np.asarray(self.link_radius, dtype=float)))
         if self.joint_margin is not None:
             object.__setattr__(self, "joint_margin", readonly(np.asarray(self.joint_margin, dtype=float)))
         object.__setattr__(self, "planes", tuple(self.planes))
+        object.__setattr__(self, "keepouts", tuple(self.keepouts))
 
     # -- the feasible joint box ----------------------------------------------------------------
     def joint_bounds(self, model: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -157,7 +162,7 @@ class Cell:
     @property
     def needs_points(self) -> bool:
         """Whether any part needs the arm's points (everything but the joint margins)."""
-        return bool(self.planes or self.marker_box or self.tracker or
+        return bool(self.planes or self.keepouts or self.marker_box or self.tracker or
                     (self.self_collision is not None and self.self_collision.meshes is None))
 
     # -- the exact check -----------------------------------------------------------------------
@@ -176,6 +181,7 @@ class Cell:
             P, R = arm_points(model, q, self.skeleton)
             cols += self._geometric_columns(model, q, P, R)
         if self.self_collision is not None and self.self_collision.meshes is not None:
+            cols = self._with_shapes_on_planes(model, q, cols)
             amount, idx, labels = self.self_collision.meshes.penetration(model, q)
             cols.append(("self_collision", "m", amount, idx, labels))
         m = q.shape[0]
@@ -213,8 +219,11 @@ class Cell:
             sc, t = self.self_collision, self.tracker
             if sc is not None and sc.meshes is not None and not (t is not None and t.line_of_sight):
                 # the costly part is the URDF shapes alone: the other columns are those just checked
-                amount = sc.meshes.penetration(model, q[idx])[0]
-                ok[idx] = amount <= FEASIBILITY_TOL  # as Violations counts it (NaN fails)
+                free = np.ones(idx.size, dtype=bool)
+                for gap in self.shape_plane_gaps(model, q[idx]):
+                    free &= -gap.min(axis=1, initial=np.inf) <= FEASIBILITY_TOL  # as Violations counts
+                ok[idx[free]] = ~sc.meshes.collides(model, q[idx[free]])
+                ok[idx[~free]] = False
             else:
                 ok[idx] = self.violations(model, q[idx]).feasible
         return ok
@@ -231,6 +240,38 @@ class Cell:
             raise InvalidInputError(f"{what[:1].upper() + what[1:]} violate the measuring cell of robot "
                                     f"{model.name!r} ({bad.size} of {v.n_poses} poses); first "
                                     f"{v.describe(int(bad[0]))}.")
+
+    def _robot_planes(self) -> list[int]:
+        return [k for k, pl in enumerate(self.planes) if pl.applies_to == "robot"]
+
+    def shape_plane_gaps(self, model: Any, q: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+        """Per robot plane, the gap (m, S) of each moving URDF shape beyond the clearance (m;
+        +inf for the shapes mounted on the plane); empty without URDF shapes or robot planes."""
+        meshes = self.self_collision.meshes if self.self_collision is not None else None
+        planes = self._robot_planes()
+        if meshes is None or not planes or not len(meshes.shape_names):
+            return []
+        placed = meshes.placements(model, q)
+        return [meshes.plane_gaps(model, q, self.planes[k].point, self.planes[k].normal, placed)
+                - self.planes[k].clearance for k in planes]
+
+    def _with_shapes_on_planes(self, model: Any, q: NDArray[np.float64],
+                               cols: list[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
+        """The robot planes' columns with the URDF shapes besides the capsules (the worse of the two)."""
+        gaps = self.shape_plane_gaps(model, q)
+        if not gaps:
+            return cols
+        shapes = self.self_collision.meshes.shape_names  # type: ignore[union-attr]
+        out = list(cols)
+        rows = np.arange(q.shape[0])
+        for k, gap in zip(self._robot_planes(), gaps):
+            c = next(i for i, col in enumerate(out) if col[0] == self.planes[k].name)
+            name, unit, amount, idx, labels = out[c]
+            s = np.argmin(gap, axis=1)
+            worse = -gap[rows, s] > amount
+            out[c] = (name, unit, np.where(worse, -gap[rows, s], amount),
+                      np.where(worse, len(labels) + s, idx), tuple(labels) + shapes)
+        return out
 
     def _geometric_columns(self, model: Any, q: NDArray[np.float64], P: NDArray[np.float64],
                            R: NDArray[np.float64] | None) -> list[tuple[Any, ...]]:
@@ -249,6 +290,12 @@ class Cell:
             gap = np.where(moving[None, :], gap, np.inf)
             k = np.argmin(gap, axis=1)
             cols.append((pl.name, "m", -gap[np.arange(q.shape[0]), k], k, seg_names))
+        for vol in self.keepouts:
+            gap = segment_sdf_min(vol, P[:, :-1], P[:, 1:], screen=r[None, :] + vol.clearance) - r[None, :] \
+                - vol.clearance  # a gap > 0 (no violation) need not be exact
+            gap = np.where(moving[None, :], gap, np.inf)
+            k = np.argmin(gap, axis=1)
+            cols.append((vol.name, "m", -gap[np.arange(q.shape[0]), k], k, seg_names))
         if self.marker_box is not None:
             b = self.marker_box
             out = np.maximum(np.maximum(b.lower - marker, marker - b.upper), 0.0)
@@ -361,6 +408,7 @@ class Cell:
         for pl in self.planes:
             out.append(f"plane {pl.name}: {pl.applies_to} kept {pl.clearance:g} m on the side of "
                        f"normal {np.round(pl.normal, 3).tolist()}")
+        out += [vol.describe() for vol in self.keepouts]
         if self.marker_box is not None:
             out.append(f"marker box {self.marker_box.lower.tolist()} .. {self.marker_box.upper.tolist()} m")
         if self.tracker is not None:

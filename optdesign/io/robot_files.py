@@ -43,12 +43,14 @@ EXTRA_TABLES: dict[str, str] = {
     "constraints": "optdesign.cell:parse_constraints",
     "motion": "optdesign.motion:parse_motion",
     "prior": "optdesign.prior:parse_prior",
+    "controller": "optdesign.io.controller:parse_controller",
 }
 #: Tables that record where a file's values came from: name -> "module:check_NAME", called as
 #: ``check_NAME(table, where)``; they do not change the model.
 INFO_TABLES: dict[str, str] = {"calibration": "optdesign.io.calibration:check_calibration"}
 #: The :meth:`KinematicModel.with_setup` argument each optional table fills.
-SETUP_FIELDS: dict[str, str] = {"constraints": "cell", "motion": "motion", "prior": "prior"}
+SETUP_FIELDS: dict[str, str] = {"constraints": "cell", "motion": "motion", "prior": "prior",
+                                "controller": "controller"}
 
 
 def register_kind(kind: str, tables: tuple[str, ...] = ("robot", "measurement", "parameters")
