@@ -198,13 +198,13 @@ def test_robot_files_page_lists_every_key_and_its_examples_load(tmp_path: Path) 
 
     from optdesign import motion, prior
     from optdesign.cell import CONSTRAINT_KEYS
-    from optdesign.io import calibration, robot_kinds as rk
+    from optdesign.io import calibration, controller, robot_kinds as rk
 
     page = (ROOT / "docs" / "robot-files.md").read_text()
     parsers = {"robot.planar": rk.PLANAR_ROBOT_KEYS, "measurement.planar": rk.PLANAR_MEAS_KEYS,
                "robot.dh": rk._DH_KEYS | {"dbeta_joints", "beta_deg", "beta_rad"}, "robot.urdf": rk._URDF_KEYS,
                "measurement": rk._MEAS_KEYS, "parameters": rk._PARAM_KEYS, "prior": set(prior._PRIOR_KEYS),
-               "motion": motion._KEYS, "calibration": calibration.CALIBRATION_KEYS,
+               "motion": motion._KEYS, "calibration": calibration.CALIBRATION_KEYS, "controller": controller._KEYS,
                **{("constraints" if k == "constraints" else f"constraints.{k}"): v
                   for k, v in CONSTRAINT_KEYS.items()}}
     sections = re.split(r"<!-- keys: ([\w.]+) -->", page)  # name, the text up to the next marker, ...
