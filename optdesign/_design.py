@@ -3,39 +3,26 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from ._validation import AnyOf, Instance, Int, NoneOr, Str, StrPath, validate_params
 from ._interrupt import stop_on_ctrl_c
 from ._threads import single_blas_thread
-from ._validation import check_choice, check_int
-from .errors import InvalidInputError, NotIdentifiableError
-from .io import as_model
+from . import criteria as C
 from .models import KinematicModel
-from .result import Result
-from ._augment import (build_criterion, build_prior, check_count_with_prior, display_prior,
-                       report_task, with_task_rms)
-from .solvers import CRITERIA, Problem, get_method
+from .result import CONVERGED, INFEASIBLE, OPTIMAL, USER_LIMIT, Result, status_for
+from ._augment import build_problem, check_count, check_identifiable, with_task_rms
+from .solvers import Problem
 from .solvers.feasibility import enforce_cell, is_user_poses
 
-__all__ = ["design", "check_pose_count"]
+__all__ = ["design", "check_pose_count", "finish"]
 
 
 def check_pose_count(model: KinematicModel, poses: Any) -> int:
-    """``poses`` as an int, or raise when it cannot identify the parameters of ``model``.
-
-    Parameters
-    ----------
-    model : KinematicModel
-    poses : int
-        The number of poses asked for.
-
-    Returns
-    -------
-    int
+    """``poses`` as an int, or raise when it cannot identify the parameters of ``model``
+    (the one pose-count rule, :func:`optdesign._augment.check_count`, without a prior).
 
     Raises
     ------
@@ -44,45 +31,10 @@ def check_pose_count(model: KinematicModel, poses: Any) -> int:
     NotIdentifiableError
         Fewer measurements than parameters (or no poses): no plan of that size identifies them.
     """
-    from .limits import check_limit
-
-    poses = check_limit(check_int(poses, "poses", "design"), "MAX_POSES", "the 'poses' parameter", "design")
-    need = max(1, -(-model.n_params // model.n_meas))
-    if poses < need:
-        raise NotIdentifiableError(
-            f"Too few poses to identify the parameters of {model.name!r}: the 'poses' parameter "
-            f"of design must be an int >= {need} ({model.n_params} parameters, {model.n_meas} "
-            f"measured coordinates per pose). Got {poses} instead.")
-    return poses
+    return check_count(model, poses)
 
 
-#: Random poses drawn to check that some plan inside the joint limits identifies every parameter.
-_PROBE_POSES = 64
-
-
-def _check_identifiable(model: KinematicModel) -> None:
-    """Raise when no plan inside the joint limits can identify every parameter.
-
-    Checked once here, for every method: random poses span what any plan can see, so a
-    singular information matrix for them (a joint with no range, a parameter the
-    measurement does not see) means no method can succeed. Without it the candidate methods
-    stopped with their own message and the NLP with a solver error.
-    """
-    from . import criteria as C
-
-    need = -(-model.n_params // model.n_meas)
-    rng = np.random.default_rng(0)
-    k = max(_PROBE_POSES, 4 * need)
-    # Uniform poses and random limit vertices: the vertices spread narrow joints the most.
-    lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
-    vertices = np.where(rng.random((k, lo.size)) < 0.5, lo, hi)
-    q = np.vstack([model.random_poses(k, rng), vertices])
-    M = C.information_matrix(model.weighted_jacobian(q))
-    if not np.isfinite(C.log_det(M)):
-        raise NotIdentifiableError(
-            f"No plan inside the joint limits of {model.name!r} can identify all its parameters: "
-            f"the information of {q.shape[0]} random poses is singular "
-            f"({C.singular_detail(M, model.param_names)}). Check for joints with no range.")
+_check_identifiable = check_identifiable
 
 
 @stop_on_ctrl_c()   # Ctrl-C anywhere in the call is never lost (see optdesign._interrupt)
@@ -133,64 +85,101 @@ def design(robot: KinematicModel | str | Path, poses: int | None = None, method:
     >>> res.status, res.plan.n_poses, round(res.evaluation.d_efficiency, 6)   # doctest: +SKIP
     ('optimal', 12, 1.0)
     """
-    model = as_model(robot)
-    prior = build_prior(model, measured, prior_std)
-    if poses is not None:
-        poses = check_pose_count(model, poses) if prior is None else \
-            check_count_with_prior(model, poses, prior)
-    criterion = check_choice(criterion.upper() if isinstance(criterion, str) else criterion,
-                             "criterion", "design", CRITERIA)
-    if seed is not None:
-        seed = check_int(seed, "seed", "design", minimum=0)
-    if method == "auto" and is_user_poses(options.get("candidates")):
-        method = "relax"    # the user's poses only: the plan is chosen among them
-    backend = get_method(method)
-    if criterion not in backend.criteria:
-        raise InvalidInputError(f"Method {method!r} does not optimise criterion {criterion!r}; "
-                                f"it supports {', '.join(backend.criteria)}.")
-    if prior is not None and not getattr(backend, "supports_prior", True):
-        raise InvalidInputError(f"Method {method!r} cannot build on measured poses or a prior "
-                                f"({prior.source}); use 'auto', 'nlp', 'exchange' or 'relax'.")
-    _check_identifiable(model)  # after the cheap checks: it computes a Jacobian
-    crit = build_criterion(model, criterion, task, seed)
-    task_w = report_task(model, criterion, task)   # D/A: the RMS task error is reported too
-    problem = Problem(model=model, poses=poses, criterion=crit, seed=seed, options=dict(options),
-                      prior=None if prior is None else np.array(prior.information))
+    problem, backend = build_problem(robot, poses, method, criterion, seed, measured=measured,
+                                     prior_std=prior_std, task=task, options=options)
     t0 = time.perf_counter()
     with single_blas_thread():
         res = backend.solve(problem)
-        res = enforce_cell(model, criterion, seed, res)  # the one exact check of every plan
-    if res.solve_time_s == 0.0:
-        from dataclasses import replace
-
-        res = replace(res, solve_time_s=time.perf_counter() - t0)
-    if prior is not None or not isinstance(crit, str):
-        res = _report(res, model, prior, crit)
-    if getattr(model, "cell", None) is not None and res.evaluation is not None:
-        from dataclasses import replace
-
-        from ._evaluate import with_cell
-
-        res = replace(res, evaluation=with_cell(model, res.evaluation))
-    if task_w is not None and res.evaluation is not None:
-        from dataclasses import replace
-
-        res = replace(res, evaluation=with_task_rms(res.evaluation, task_w))
-    return res
+        if res.solve_time_s == 0.0:
+            res = replace(res, solve_time_s=time.perf_counter() - t0)
+        return finish(problem, res)
 
 
-def _report(res: Result, model: KinematicModel, prior: Any, crit: Any) -> Result:
-    """The result's evaluation with the prior (prior and posterior std) and the task error."""
-    from dataclasses import replace
+def finish(problem: Problem, res: Result) -> Result:
+    """The one post-processing of every method's result (scipy's post-process, cvxpy's invert).
 
+    1. The measuring cell: a violating plan is repaired or dropped (:func:`enforce_cell`);
+       a result without a usable plan (``infeasible``) carries none.
+    2. The bounds of this problem (:func:`optdesign._certified_bounds.report_bounds`, the
+       same function :func:`optdesign.evaluate` uses): proven, and in a cell the estimate
+       over the feasible poses beside the proven box bound.
+    3. ONE evaluation with the prior, the task and the cell report.
+    4. The status through :func:`optdesign.result.status_for`: ``optimal`` only against a
+       proven bound reached to tolerance.
+    """
+    from ._certified_bounds import report_bounds
+    from ._evaluate import with_cell
     from .evaluation import evaluate
 
+    # The criterion's name, whatever a method (a user's plugin too) put there.
+    res = enforce_cell(problem, replace(res, criterion=problem.criterion.name))
+    if res.status == INFEASIBLE and res.plan is not None:
+        res = replace(res, plan=None, evaluation=None)   # infeasible: no plan, by one rule
     if res.plan is None:
         return res
-    ev = evaluate(model, res.plan, res.bounds, prior=None if prior is None else display_prior(prior),
-                  task=None if isinstance(crit, str) else crit, where="design")
+    model, crit = problem.model, problem.criterion
+    q = res.plan.q
+    # A bound over the user's candidate poses is this problem's only: not remembered for
+    # evaluate, whose problem is the joint box.
+    user_poses = is_user_poses(problem.options.get("candidates"))
+    bounds, box = report_bounds(model, q, problem.prior, crit, res.bounds, remember=not user_poses)
+    task = crit if getattr(crit, "W", None) is not None else None
+    ev = evaluate(model, res.plan, bounds, prior=problem.prior_info, task=task, where="design")
+    ev = with_task_rms(with_cell(model, replace(ev, box_bounds=box)), problem.task_w)
     info = dict(res.info)
-    if prior is not None:
-        info["prior"] = {"source": prior.source, "n_measured": prior.n_measured,
-                         "rank": prior.rank()}
-    return replace(res, evaluation=ev, info=info)
+    if problem.prior_info is not None:
+        info["prior"] = {"source": problem.prior_info.source,
+                         "n_measured": problem.prior_info.n_measured,
+                         "rank": problem.prior_info.rank()}
+    status, message = _status(problem, res, ev, bounds, box)
+    return replace(res, evaluation=ev, bounds=bounds, info=info, status=status, message=message)
+
+
+def _status(problem: Problem, res: Result, ev: Any, bounds: Any, box: Any) -> tuple[str, str]:
+    """The status and message of the evaluated result (:func:`finish`, step 4)."""
+    crit, p = problem.criterion, problem.model.n_params
+    proven = box if problem.cell is not None else bounds
+    M = C.information_matrix(problem.model.weighted_jacobian(ev.q))
+    if problem.prior is not None:
+        M = M + problem.prior
+    value = crit.value(M, problem.model.param_scales)
+    eff = crit.efficiency(value, proven, p)
+    status = res.status
+    if status in (OPTIMAL, CONVERGED, USER_LIMIT):
+        status = status_for(eff, kind=None if proven is None else proven.kind_of(crit.name),
+                            hit_limit=status == USER_LIMIT)
+    same = (status == res.status and problem.cell is None
+            and crit.bound_of(res.bounds) == crit.bound_of(bounds))
+    if same or status not in (OPTIMAL, CONVERGED, USER_LIMIT):
+        return status, res.message
+    said = _certificate(crit, value, bounds, box, p, status)
+    if status == USER_LIMIT or res.info.get("cell", {}).get("repaired_poses"):
+        return status, f"{res.message} {said}"
+    i = res.message.find(" Best plan:")
+    return status, f"{said}{'' if i < 0 else res.message[i:]}"
+
+
+def _certificate(crit: C.Criterion, value: float, bounds: Any, box: Any, p: int, status: str) -> str:
+    """One sentence: the efficiency against each bound of the result, each named by its kind."""
+    def named(b: Any) -> str:
+        return b.sources.get(crit.name, b.source)
+
+    eff = crit.efficiency(value, bounds, p)
+    if status == OPTIMAL and box is None:
+        return f"Reaches the proven {named(bounds)} bound: provably {crit.name}-optimal."
+    if status == OPTIMAL:
+        return (f"Reaches the proven {named(box)} bound over the joint box, the cell ignored: "
+                f"provably {crit.name}-optimal.")
+    lead = "Converged" if status == CONVERGED else "Best plan so far"
+    if eff is None:
+        said = f"{lead}; no bound known"
+    elif bounds.kind_of(crit.name) == C.PROVEN:
+        said = f"{lead}; {crit.name}-efficiency {eff:.6f} against the proven {named(bounds)} bound"
+    else:
+        said = (f"{lead}; {crit.name}-efficiency {eff:.6f} against the {named(bounds)} bound "
+                f"(an estimate of the optimum over the cell's feasible poses, not a proof)")
+    e_box = crit.efficiency(value, box, p)
+    if e_box is not None:
+        said += (f"; {e_box:.6f} against the proven {named(box)} bound over the joint box (the "
+                 f"cell ignored), a true lower estimate of the plan's quality")
+    return said + "."

@@ -34,12 +34,16 @@ def evaluate(robot: Any, plan: Any, bounds: C.Bounds | str | None = "auto", chec
     plan : Plan, array (m, n), path or str
         Poses in radians (metres for prismatic joints), or a plan file / shipped plan name.
     bounds : Bounds, "auto" or None
-        The bounds the efficiencies are measured against. ``"auto"`` (default): the
-        model's closed-form bound (planar chains), else the bound ``design(robot, m,
-        method="relax", seed=0)`` certifies for m poses (computed once per robot and pose
-        count, then cached; see :mod:`optdesign._certified_bounds`); none with a prior
-        (the bound is for m poses alone). None: no computed bound, only the closed-form one
-        (as :func:`optdesign.evaluation.evaluate`; spatial arms get n/a efficiencies).
+        The bounds the efficiencies are measured against. ``"auto"`` (default): those of
+        this problem (m poses, the prior, the task criterion, the measuring cell) as
+        :func:`optdesign.design` reports them (:func:`optdesign._certified_bounds.report_bounds`,
+        one function for both): the bounds the design of this problem last reported, else
+        the model's closed-form bound (planar chains; with a prior its form that includes
+        ``M0``), else the bound ``design(robot, m, method="relax", seed=0)`` certifies
+        (computed once, then cached); in a cell, the estimate over its feasible poses
+        (widened with the plan's poses when they beat it) and the proven box bound beside it.
+        None: no computed bound, only the closed-form one (as
+        :func:`optdesign.evaluation.evaluate`; spatial arms get n/a efficiencies).
     check_limits, prior, task, where
         As for :func:`optdesign.evaluation.evaluate`.
 
@@ -64,19 +68,20 @@ def evaluate(robot: Any, plan: Any, bounds: C.Bounds | str | None = "auto", chec
 
 def _evaluate(model: Any, plan: Any, bounds: Any, check_limits: bool, prior: Any, task: Any,
               where: str) -> Evaluation:
+    from dataclasses import replace
+
     if isinstance(bounds, str):
         if bounds != "auto":
             raise InvalidInputError(f"The 'bounds' parameter of {where} must be a Bounds, \"auto\" or "
                                     f"None. Got {bounds!r} instead.")
-        ev = evaluate_model(model, plan, None, check_limits, prior=prior, task=task, where=where)
-        if prior is not None or ev.bounds is not None:
-            return ev
-        from ._certified_bounds import certified_bounds
+        from ._certified_bounds import report_bounds
 
-        bounds = certified_bounds(model, ev.q.shape[0])
-        if bounds is None:
-            return ev
-    elif bounds is not None and not isinstance(bounds, C.Bounds):
+        ev = evaluate_model(model, plan, None, check_limits, prior=prior, task=task, where=where)
+        M0 = None if prior is None else prior.information
+        found, box = report_bounds(model, ev.q, M0, task, known=True)
+        return replace(evaluate_model(model, plan, found, check_limits, prior=prior, task=task,
+                                      where=where), box_bounds=box)
+    if bounds is not None and not isinstance(bounds, C.Bounds):
         raise InvalidInputError(f"The 'bounds' parameter of {where} must be a Bounds, \"auto\" or "
                                 f"None. Got {type(bounds).__name__} instead.")
     return evaluate_model(model, plan, bounds, check_limits, prior=prior, task=task, where=where)
@@ -87,7 +92,7 @@ def with_cell(model: Any, ev: Evaluation) -> Evaluation:
 
     A user's cell object that offers only ``feasible`` (no ``violations``) is not reported.
     """
-    if not hasattr(getattr(model, "cell", None), "violations"):
+    if not hasattr(model.cell, "violations"):
         return ev
     from dataclasses import replace
 

@@ -12,6 +12,7 @@ from . import criteria as C
 from ._validation import readonly
 from .errors import InvalidInputError, NotIdentifiableError
 from .models import KinematicModel
+from .models.base import poses_needed
 from .plan import Plan
 
 __all__ = ["Evaluation", "evaluate", "default_bounds", "format_evaluation", "format_std", "position_error_rms",
@@ -62,6 +63,10 @@ class Evaluation:
         The exact check of every pose against the robot's measuring cell
         (:func:`optdesign.cell.cell_report`: per pose, each violated constraint and by how
         much), filled by :func:`optdesign.evaluate` when the robot has a cell; None without one.
+    box_bounds : Bounds or None
+        In a measuring cell, the proven bound over the joint box (the cell ignored): the
+        efficiencies against it (``box_d_efficiency``, ...) are true lower estimates of the
+        plan's quality, while ``bounds`` is then the estimate over the cell's feasible poses.
     """
 
     robot: str
@@ -83,6 +88,22 @@ class Evaluation:
     prior_source: str | None = None
     task_rms_m: float | None = None
     cell: Any = None
+    box_bounds: C.Bounds | None = None
+
+    @property
+    def box_d_efficiency(self) -> float | None:
+        """D-efficiency against the proven bound over the joint box (cells only)."""
+        return C.D.efficiency(self.log_det, self.box_bounds, len(self.params))
+
+    @property
+    def box_a_efficiency(self) -> float | None:
+        """A-efficiency against the proven bound over the joint box (cells only)."""
+        return C.A.efficiency(self.a_value, self.box_bounds, len(self.params))
+
+    @property
+    def box_i_efficiency(self) -> float | None:
+        """I-efficiency against the proven bound over the joint box (cells only)."""
+        return _i_efficiency(self.box_bounds, self.task_rms_m)
 
     @property
     def n_poses(self) -> int:
@@ -93,10 +114,7 @@ class Evaluation:
     def i_efficiency(self) -> float | None:
         """The I-criterion's efficiency ``I_min / I`` against the bounds, when they hold an I
         bound (a plan designed for criterion I) and the RMS task error is known."""
-        b = None if self.bounds is None else (self.bounds.linear_min or {}).get("I")
-        if b is None or self.task_rms_m is None:
-            return None
-        return float(b / self.task_rms_m ** 2) if self.task_rms_m > 0 else 0.0
+        return _i_efficiency(self.bounds, self.task_rms_m)
 
     @property
     def feasible(self) -> bool | None:
@@ -120,6 +138,12 @@ class Evaluation:
             "d_efficiency": self.d_efficiency,
             "a_efficiency": self.a_efficiency,
             "bound_source": None if self.bounds is None else self.bounds.source,
+            "bound_kinds": None if self.bounds is None else dict(self.bounds.kinds),
+            **({} if self.box_bounds is None else {
+                "box_bound_source": self.box_bounds.source,
+                "box_d_efficiency": self.box_d_efficiency,
+                "box_a_efficiency": self.box_a_efficiency,
+                "box_i_efficiency": self.box_i_efficiency}),
             "log_det_bound": None if self.bounds is None else self.bounds.log_det_max,
             "a_value_bound_m2": None if self.bounds is None else self.bounds.a_min,
             "eq4_residual": self.eq4_residual,
@@ -132,9 +156,29 @@ class Evaluation:
         }
 
 
-def default_bounds(model: KinematicModel, m: int) -> C.Bounds | None:
-    """The closed-form bounds the model admits for m poses (Hadamard for planar chains)."""
-    return C.hadamard_bounds(model.information_diagonal_per_pose(), m, model.param_scales)
+def _i_efficiency(bounds: C.Bounds | None, rms: float | None) -> float | None:
+    b = None if bounds is None else (bounds.linear_min or {}).get("I")
+    if b is None or rms is None:
+        return None
+    return float(b / rms ** 2) if rms > 0 else 0.0
+
+
+def default_bounds(model: KinematicModel, m: int, prior: Any = None) -> C.Bounds | None:
+    """The closed-form bounds the model admits for m poses (Hadamard for planar chains).
+
+    With prior information (a :class:`~optdesign.prior.Prior` or its ``M0`` (p, p)) the
+    bounds are those of ``M0 + M``: Hadamard's augmentation form, never the bound of the m
+    poses alone.
+    """
+    from .errors import OptdesignError
+
+    try:
+        diag = model.information_diagonal_per_pose()
+    except OptdesignError:
+        return None
+    M0 = getattr(prior, "information", prior)
+    return C.hadamard_bounds(diag, m, model.param_scales,
+                             None if M0 is None else np.asarray(M0, dtype=float))
 
 
 def _eq4(model: KinematicModel, q: NDArray[np.float64]) -> float | None:
@@ -219,17 +263,17 @@ def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
     q = plan.check_for(model, where, tol) if isinstance(plan, Plan) else \
         model.check_plan(plan, where, tol=tol)
     m, p = q.shape[0], model.n_params
-    if prior is None and m * model.n_meas < p:
+    if prior is None and m < poses_needed(model):
         raise NotIdentifiableError(
             f"A plan of {m} pose(s) gives {m * model.n_meas} measurements for {p} parameters of "
-            f"{model.name!r}: at least {-(-p // model.n_meas)} poses are needed.")
+            f"{model.name!r}: at least {poses_needed(model)} poses are needed.")
     M = C.information_matrix(finite_blocks(model.weighted_jacobian(q), model.name, where))
     if prior is not None:
         M = M + prior.information
     cov = C.covariance(M, model.param_names)
     scales = model.param_scales
     if bounds is None:
-        bounds = default_bounds(model, m)
+        bounds = default_bounds(model, m, prior)
     ld = C.log_det(M)
     a = C.a_value(M, scales)
     s = 1.0 / scales
@@ -313,9 +357,19 @@ def format_evaluation(ev: Evaluation, title: str | None = None) -> str:
     def pct(x: float | None) -> str:
         return "n/a (no bound known)" if x is None else f"{x:.6f}"
 
-    src = f" (vs {ev.bounds.source} bound)" if ev.bounds is not None else ""
-    lines.append(f"  D-efficiency{src}: {pct(ev.d_efficiency)}")
-    lines.append(f"  A-efficiency{src}: {pct(ev.a_efficiency)}")
+    def src(b: C.Bounds | None, name: str) -> str:
+        if b is None or b.value(name) is None:
+            return ""
+        kind = "" if b.kind_of(name) == C.PROVEN else ", an estimate"
+        return f" (vs {b.sources.get(name, b.source)} bound{kind})"
+
+    lines.append(f"  D-efficiency{src(ev.bounds, 'D')}: {pct(ev.d_efficiency)}")
+    lines.append(f"  A-efficiency{src(ev.bounds, 'A')}: {pct(ev.a_efficiency)}")
+    if ev.box_bounds is not None:
+        for name, eff in (("D", ev.box_d_efficiency), ("A", ev.box_a_efficiency)):
+            if eff is not None:
+                lines.append(f"  {name}-efficiency (vs proven {ev.box_bounds.sources.get(name, ev.box_bounds.source)} "
+                             f"bound over the joint box, the cell ignored: a lower estimate): {eff:.6f}")
     lines.append(f"  log det M:            {ev.log_det:.6f}")
     lines.append(f"  A-value (scaled):     {ev.a_value:.6e} m^2")
     lines.append(f"  condition number:     {ev.condition_number:.4g}")

@@ -40,14 +40,17 @@ STATUSES = {
 }
 
 
-def status_for(efficiency: float | None, *, hit_limit: bool = False, converged: bool = True,
-               failed: bool = False) -> str:
+def status_for(efficiency: float | None, *, kind: str | None = "proven", hit_limit: bool = False,
+               converged: bool = True, failed: bool = False) -> str:
     """The status of a plan, decided in one place for every method.
 
     Parameters
     ----------
     efficiency : float or None
         The plan's efficiency against a certified bound (None: no bound known).
+    kind : {"proven", "estimate"} or None
+        The kind of that bound (:data:`optdesign.criteria.PROVEN` or ``ESTIMATE``): only a
+        proven bound reached to tolerance makes a plan ``optimal``.
     hit_limit : bool
         An iteration, swap or time cap stopped the method.
     converged : bool
@@ -67,7 +70,7 @@ def status_for(efficiency: float | None, *, hit_limit: bool = False, converged: 
 
     if failed:
         return SOLVER_ERROR
-    if is_optimal(efficiency):
+    if kind == "proven" and is_optimal(efficiency):
         return OPTIMAL
     if hit_limit or not converged:
         return USER_LIMIT

@@ -10,7 +10,13 @@ from optdesign import criteria as C
 from optdesign.errors import InvalidInputError
 from optdesign.plan import Plan
 from optdesign.result import CONVERGED, INFEASIBLE, OPTIMAL, Result
+from optdesign._design import finish
 from optdesign.solvers import feasibility as F
+from optdesign.solvers.base import Problem
+
+
+def _problem(model):  # noqa: ANN001, ANN202
+    return Problem(model=model, criterion=C.D, seed=0)
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +39,7 @@ def test_enforce_cell_repairs_only_the_violating_poses_and_checks_exactly(ur5cel
     q, k_good = _plan_with_bad_poses(ur5cell)
     assert not ur5cell.cell.violations(ur5cell, q).all_feasible
     res = Result(Plan(q, ur5cell.joint_names, ur5cell.name, "test"), OPTIMAL, "x", "test")
-    out = F.enforce_cell(ur5cell, "D", 0, res)
+    out = F.enforce_cell(_problem(ur5cell), res)
     assert ur5cell.cell.violations(ur5cell, out.plan.q).all_feasible       # exact check
     np.testing.assert_array_equal(out.plan.q[:k_good], q[:k_good])         # kept as they were
     assert out.status != OPTIMAL or out.bounds is not None
@@ -59,8 +65,9 @@ def test_an_unrepairable_plan_is_never_returned_optimal(ur5cell, monkeypatch) ->
 
     monkeypatch.setattr(F, "repair", fail)
     res = Result(Plan(q, ur5cell.joint_names, ur5cell.name, "t"), OPTIMAL, "x", "t")
-    out = F.enforce_cell(ur5cell, "D", 0, res)
+    out = F.enforce_cell(_problem(ur5cell), res)
     assert out.status == INFEASIBLE and "no feasible pose" in out.message
+    assert out.plan is None                 # a violating plan is never returned as a plan
 
 
 def test_nlp_rows_are_the_per_pose_rows_and_imply_the_exact_check(ur5cell) -> None:
@@ -232,10 +239,14 @@ def test_reaching_the_sampled_feasible_bound_is_not_called_optimal(ur5cell) -> N
     q = ur5cell.cell.sample_feasible(ur5cell, 12, np.random.default_rng(4))
     ev = optdesign.evaluate(ur5cell, q, bounds=None)    # the figures; the bound is made below
     src = F.FEASIBLE_SOURCE
-    b = C.Bounds(ev.log_det, ev.a_value, src)          # the plan sits exactly on that bound
+    b = C.Bounds(ev.log_det, ev.a_value, src, kind=C.ESTIMATE)  # the plan sits exactly on it
     res = Result(Plan(q, ur5cell.joint_names, ur5cell.name, "t"), OPTIMAL, "x", "t", "D", ev, b)
-    out = F.enforce_cell(ur5cell, "D", 0, res)
+    out = finish(_problem(ur5cell), res)
     assert out.status == CONVERGED and "not a proof" in out.message
+    assert out.evaluation.d_efficiency == pytest.approx(1.0, abs=1e-9)
+    # the proven box bound (the cell ignored) is reported too, and the plan is below it
+    assert out.evaluation.box_bounds.kinds == {"D": C.PROVEN, "A": C.PROVEN}
+    assert out.evaluation.box_d_efficiency <= 1 + 1e-9 and "joint box" in out.message
     np.testing.assert_array_equal(out.plan.q, q)
 
 
@@ -244,21 +255,26 @@ def test_a_plan_that_beats_the_sampled_feasible_bound_extends_it(ur5cell) -> Non
     # feasible poses; that "bound" is then redone with the plan's poses among the candidates.
     q = ur5cell.cell.sample_feasible(ur5cell, 14, np.random.default_rng(7))
     ev = optdesign.evaluate(ur5cell, q, bounds=None)
-    b = C.Bounds(ev.log_det - 1.0, 1.2 * ev.a_value, F.FEASIBLE_SOURCE)  # the plan beats both
+    b = C.Bounds(ev.log_det - 1.0, 1.2 * ev.a_value, F.FEASIBLE_SOURCE, kind=C.ESTIMATE)
     res = Result(Plan(q, ur5cell.joint_names, ur5cell.name, "t"), CONVERGED, "x", "t", "D",
                  optdesign.evaluate(ur5cell, q, b), b)
-    assert res.evaluation.d_efficiency > 1 and res.evaluation.a_efficiency > 1
-    out = F.enforce_cell(ur5cell, "D", 0, res)
+    assert res.evaluation.d_efficiency > 1 and res.evaluation.a_efficiency > 1  # the plan beats both
+    out = finish(_problem(ur5cell), res)
     # Independent truth: the approximate design over the plan's own poses (uniform weights)
     # is one the new relaxation could choose, so its bound is at least the plan's value.
     assert out.bounds.log_det_max >= ev.log_det - 1e-9
     assert out.bounds.a_min <= ev.a_value * (1 + 1e-9)
     assert out.evaluation.d_efficiency <= 1 + 1e-9 and out.evaluation.a_efficiency <= 1 + 1e-9
     assert out.bounds.log_det_max >= b.log_det_max and out.bounds.a_min <= b.a_min
-    assert out.bounds.source == F.EXTENDED_SOURCE and "plan's poses added" in out.message
-    assert out.status == CONVERGED
+    assert out.bounds.source == F.EXTENDED_SOURCE and "with the plan's poses" in out.message
+    assert out.status == CONVERGED and out.bounds.kinds == {"D": C.ESTIMATE, "A": C.ESTIMATE}
     np.testing.assert_array_equal(out.plan.q, q)
+    # evaluate of the same plan states the same figures against the same bound
+    again = optdesign.evaluate(ur5cell, out.plan)
+    assert (again.d_efficiency, again.a_efficiency) == (out.evaluation.d_efficiency,
+                                                        out.evaluation.a_efficiency)
     # a plan below the bound leaves it as it is
-    b2 = C.Bounds(ev.log_det + 1.0, 0.8 * ev.a_value, F.FEASIBLE_SOURCE)
+    b2 = C.Bounds(ev.log_det + 1.0, 0.8 * ev.a_value, F.FEASIBLE_SOURCE, kind=C.ESTIMATE)
     res2 = Result(res.plan, CONVERGED, "x", "t", "D", optdesign.evaluate(ur5cell, q, b2), b2)
-    assert F.enforce_cell(ur5cell, "D", 0, res2).bounds is b2
+    got = finish(_problem(ur5cell), res2).bounds
+    assert (got.log_det_max, got.a_min) == (b2.log_det_max, b2.a_min)

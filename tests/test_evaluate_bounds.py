@@ -57,7 +57,7 @@ def test_the_cache_is_keyed_by_kinematics_noise_limits_and_count(ur5_relax, monk
     model, res = ur5_relax
     optdesign.evaluate(model, res.plan)  # computed (or cached) once
     calls = []
-    monkeypatch.setattr(CB, "_relax_bounds", lambda mdl, m: calls.append(m) or C.Bounds(1.0, 1.0, "x"))
+    monkeypatch.setattr(CB, "_relax_bounds", lambda mdl, m, *a: calls.append(m) or C.Bounds(1.0, 1.0, "x"))
     optdesign.evaluate(load_example("ur5"), res.plan)  # a fresh load of the same robot: cached
     assert calls == []
     key = CB.model_fingerprint(model, M)
@@ -102,16 +102,19 @@ def test_disk_cache_under_the_users_folder(ur5_relax, tmp_path, monkeypatch) -> 
     model, res = ur5_relax
     monkeypatch.setenv(CB.CACHE_ENV, str(tmp_path / "cache"))
     monkeypatch.setattr(CB, "_MEMORY", {})  # a new process: nothing in memory
-    monkeypatch.setattr(CB, "_relax_bounds", lambda mdl, m: C.Bounds(600.0, 1e-9, "relaxation"))
+    monkeypatch.setattr(CB, "_KNOWN", {})   # (nor the bounds its designs reported)
+    monkeypatch.setattr(CB, "_relax_bounds", lambda mdl, m, *a: C.Bounds(600.0, 1e-9, "relaxation"))
     assert optdesign.evaluate(model, res.plan).bounds.log_det_max == 600.0
     files = list((tmp_path / "cache").glob("bounds-*.json"))
     assert len(files) == 1 and json.loads(files[0].read_text())["log_det_max"] == 600.0
     monkeypatch.setattr(CB, "_MEMORY", {})  # another new process: only the disk remembers
-    monkeypatch.setattr(CB, "_relax_bounds", lambda mdl, m: pytest.fail("recomputed"))
+    monkeypatch.setattr(CB, "_KNOWN", {})
+    monkeypatch.setattr(CB, "_relax_bounds", lambda mdl, m, *a: pytest.fail("recomputed"))
     assert optdesign.evaluate(model, res.plan).bounds.log_det_max == 600.0
     files[0].write_text("{not json")  # a damaged cache file is computed again, not trusted
     monkeypatch.setattr(CB, "_MEMORY", {})
-    monkeypatch.setattr(CB, "_relax_bounds", lambda mdl, m: C.Bounds(601.0, 1e-9, "relaxation"))
+    monkeypatch.setattr(CB, "_KNOWN", {})
+    monkeypatch.setattr(CB, "_relax_bounds", lambda mdl, m, *a: C.Bounds(601.0, 1e-9, "relaxation"))
     assert optdesign.evaluate(model, res.plan).bounds.log_det_max == 601.0
     # never inside the package
     import pathlib

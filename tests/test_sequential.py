@@ -49,7 +49,9 @@ def test_augmentation_equals_brute_force(two_dof, method, criterion):
         assert got == pytest.approx(_brute(two_dof, cand, M0, k, crit), rel=1e-9)
         assert res.plan.n_poses == k
         assert res.criterion == criterion
-        assert res.bounds.source == "augmentation (prior information fixed)"
+        # proven for M0 + M: the augmentation relaxation or Hadamard's form with diag(M0)
+        assert res.bounds.kind_of(criterion) == C.PROVEN
+        assert "prior information" in res.bounds.sources[criterion]
         # The reported figures are those of the measured and the new poses together.
         assert res.evaluation.log_det == pytest.approx(C.log_det(M), rel=1e-12)
         eff = res.evaluation.d_efficiency if criterion == "D" else None
@@ -262,7 +264,8 @@ def test_nlp_seeded_by_a_candidate_method_states_the_augmentation_bound(two_dof)
     M0 = C.information_matrix(two_dof.weighted_jacobian(meas))
     res = optdesign.design(two_dof, 1, method="nlp", measured=meas, seed=0,
                            seed_methods=("relax",))
-    assert res.bounds is not None and res.bounds.source == "augmentation (prior information fixed)"
+    assert res.bounds is not None and res.bounds.kinds == {"D": C.PROVEN, "A": C.PROVEN}
+    assert all("prior information" in s for s in res.bounds.sources.values())
     q = two_dof.random_poses(3000, np.random.default_rng(1))
     B = two_dof.weighted_jacobian(q)
     sampled = max(C.log_det(M0 + B[i].T @ B[i]) for i in range(len(q)))

@@ -24,8 +24,8 @@ Modules: :mod:`.linalg` (the one singularity test and the matrix functions),
 
 from __future__ import annotations
 
-from .bounds import (OPTIMAL_TOL, Bounds, a_efficiency, d_efficiency, hadamard_bounds,
-                     is_optimal, tightest)
+from .bounds import (ESTIMATE, OPTIMAL_TOL, PROVEN, Bounds, a_efficiency, d_efficiency,
+                     hadamard_bounds, is_optimal, tightest, widest)
 from .criterion import (CRITERIA, A, Criterion, D, DCriterion, E, ECriterion, LinearCriterion,
                         get, task_criterion)
 from .linalg import (PIVOT_TOL, a_value, cholesky_or_none, covariance, e_value, eq4_residual,
@@ -39,7 +39,7 @@ __all__ = [
     "information_matrix", "log_det", "covariance", "singular_detail", "a_value", "e_value",
     "linear_value", "cholesky_or_none", "tri_inv", "inverse_factor", "PIVOT_TOL", "eq4_residual",
     "Bounds", "tightest", "hadamard_bounds", "d_efficiency", "a_efficiency", "OPTIMAL_TOL",
-    "is_optimal",
+    "is_optimal", "widest", "PROVEN", "ESTIMATE",
     "Criterion", "DCriterion", "LinearCriterion", "ECriterion", "D", "A", "E", "get",
     "task_criterion", "CRITERIA",
 ]

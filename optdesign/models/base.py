@@ -162,7 +162,7 @@ class KinematicModel(ABC):
     @property
     def min_poses(self) -> int:
         """The fewest poses that can identify the p parameters: ``ceil(p / r)`` (at least 1)."""
-        return max(1, -(-self.n_params // self.n_meas))
+        return poses_needed(self)
 
     @property
     def default_poses(self) -> int:
@@ -252,6 +252,13 @@ class KinematicModel(ABC):
         """``m`` poses drawn uniformly inside the joint limits, (m, n)."""
         gen = np.random.default_rng(rng)
         return gen.uniform(self.lower, self.upper, size=(m, self.n_joints))
+
+
+def poses_needed(model: KinematicModel, known_rank: int = 0) -> int:
+    """The pose-count rule: the fewest poses whose r measured coordinates each, with prior
+    information of rank ``known_rank``, can identify the p parameters:
+    ``ceil((p - known_rank) / r)``, at least 1."""
+    return max(1, -(-(model.n_params - int(known_rank)) // model.n_meas))
 
 
 def model_fingerprint(model: KinematicModel, *extra: Any) -> str:

@@ -55,14 +55,15 @@ from ..plan import Plan
 from ..result import CONVERGED, OPTIMAL, Result
 from .base import Method, Problem
 from .leaves import LEAF_METHODS
-from .multistart import best_result, model_bounds
+from .multistart import best_result
 from .feasibility import feasible_rows, random_start
 from .nlp.engine import get_engine
 from .nlp.runs import Start
 from .auto_search import (EFFORT_NAMES, STAGES, Search, _Context, certify, polish_seeds,
                           refine, screenable, screened_search, screens, start_bound, tighten)
-from .seeds import (call_method, check_pose_count, default_pose_count, initial_seeds, method_seeds,
-                    narrow_joints, pattern_seeds, wide_joint_variants)
+from .leaves import leaf_method
+from .seeds import (call_method, initial_seeds, method_seeds, narrow_joints, pattern_seeds,
+                    wide_joint_variants)
 
 __all__ = ["AutoMethod", "AutoSettings", "default_sub_options", "narrow_joints",
            "wide_joint_variants"]
@@ -184,33 +185,36 @@ def _summary(model: KinematicModel, res: Result | None, secs: float, err: str | 
     return d
 
 
-def certificate_gap(sub: dict[str, Any], criterion: Criterion) -> tuple[dict[str, Any], str]:
-    """(info entries, a sentence) for the KW gap over the box that certifies the bound.
+def certificate_gap(sub: dict[str, Any], criterion: Criterion, in_cell: bool = False
+                    ) -> tuple[dict[str, Any], str]:
+    """(info entries, a sentence) for the KW gap that certifies the relaxation bound.
 
     The smallest gap of the candidate methods run for the asked criterion (keys without a
-    ``[criterion]`` suffix): their box certificate is the relaxation bound of the result.
+    ``[criterion]`` suffix): their certificate is the relaxation bound of the result, over
+    the joint box, or over the sampled feasible poses of a cell (``in_cell``).
     """
     gaps = [v["kw_gap"] for k, v in sub.items() if "[" not in k and "kw_gap" in v]
     if not gaps:
         return {}, ""
     gap = float(min(gaps))
+    over = "the sampled feasible poses of the cell" if in_cell else "the joint box"
     return ({"kw_gap": gap},
-            f" Relaxation bound certified to a KW gap of {gap:.1e} over the joint box (local search).")
+            f" Relaxation bound certified to a KW gap of {gap:.1e} over {over} (local search).")
 
 
-def try_pattern(model: KinematicModel, poses: int | None, criterion: Criterion,
-                settings: AutoSettings, seed: int | None, t_start: float,
-                prior: np.ndarray | None = None) -> tuple[_Context, Search]:
+def try_pattern(problem: Problem, settings: AutoSettings, t_start: float
+                ) -> tuple[_Context, Search]:
     """Step 1: the patterns fix the pose count when none is asked, and may be optimal already.
 
-    With prior information ``M0`` the patterns are seeds only: the Hadamard bound that
-    proves a pattern optimal does not hold for ``M0 + M``.
+    With prior information ``M0`` the patterns are seeds only: they are built for the new
+    poses alone, and the bound of ``M0 + M`` is not reached by a diagonal ``M``.
     """
+    model, poses, criterion, seed, prior = (problem.model, problem.poses, problem.criterion,
+                                            problem.seed, problem.prior)
     pseeds, pat, secs, count = pattern_seeds(model, poses)
-    m = poses or count or default_pose_count(model)
+    m = poses or count or model.default_poses
     if poses is None and count is not None:
         pseeds, _, _, _ = pattern_seeds(model, m)
-    check_pose_count(model, m, prior)
     pseeds = initial_seeds(settings.initial, model, m, _WHERE) + list(pseeds)   # checked first
     effort = settings.effort
     effort = EFFORT_NAMES[effort] if isinstance(effort, str) else int(effort)
@@ -229,10 +233,10 @@ def try_pattern(model: KinematicModel, poses: int | None, criterion: Criterion,
             pending.cancel()
         raise
     budget = settings.time_budget
-    ctx = _Context(model, criterion, seed, settings, m, free, bool(narrow_joints(model, free).any()),
-                   t_start, None if settings.max_time is None else t_start + float(settings.max_time),
-                   prior, effort, None if budget is None else t_start + float(budget), pending)
-    bounds = None if prior is not None else model_bounds(model, m)
+    ctx = _Context(problem, settings, m, free, bool(narrow_joints(model, free).any()), t_start,
+                   None if settings.max_time is None else t_start + float(settings.max_time),
+                   effort, None if budget is None else t_start + float(budget), pending)
+    bounds = problem.closed_form_bounds(m)
     search = Search(bounds, criterion.bound_of(bounds) is not None, np.random.default_rng(seed),
                     pending=tuple(pseeds), seeds=tuple(pseeds))
     summary = {"seconds": round(secs, 6), "status": getattr(pat, "status", None)}
@@ -305,9 +309,8 @@ def run_candidate_methods(ctx: _Context, search: Search) -> Search:
             search = search.with_sub(key, {"seconds": 0.0, "error": None, "status": None,
                                            "skipped": why})
             continue
-        extra = {} if ctx.prior is None else {"prior": ctx.prior}
-        res, secs, err = call_method(name, ctx.model, ctx.m, crit, ctx.seed, _sub_options(ctx, name),
-                                     **extra)
+        res, secs, err = call_method(name, ctx.problem.derived(poses=ctx.m, criterion=crit),
+                                     _sub_options(ctx, name))
         search = search.with_sub(key, _summary(ctx.model, res, secs, err))
         if res is None:
             continue
@@ -316,13 +319,24 @@ def run_candidate_methods(ctx: _Context, search: Search) -> Search:
         search = replace(search, bounds=criteria.tightest(search.bounds, res.bounds))
         if crit is ctx.criterion and res.bounds is not None:
             search = replace(search, certified=True)
-            if "relax" in res.bounds.source and res.plan is not None:
+            if res.plan is not None and _relaxation_tightens(ctx, res.bounds):
                 search = replace(search, relaxed_by=key)
         new = tuple((lab if crit is ctx.criterion else lab.replace(name, key, 1), q)
                     for lab, q in method_seeds(name, res, ctx.model, ctx.m))
         search = polish_seeds(ctx, replace(search, seeds=search.seeds + new), new + search.pending)
         search = replace(search, pending=())
     return search
+
+
+def _relaxation_tightens(ctx: _Context, b: Bounds) -> bool:
+    """Whether a method's result bound holds a relaxation component tighter than the model's
+    closed form (then the relaxation need not run again). Under a prior the relaxation with
+    ``M0`` fixed runs for each method that asks for it."""
+    if ctx.prior is not None:
+        return False
+    closed = ctx.problem.closed_form_bounds(ctx.m)
+    return any(b.value(n) is not None and (closed is None or closed.value(n) != b.value(n))
+               for n in ("D", "A", *b.linear_min))
 
 
 def random_restarts(ctx: _Context, search: Search) -> Search:
@@ -378,7 +392,7 @@ def pick_winner(ctx: _Context, search: Search) -> Result:
         src = f"nlp<-{best}" if best else "nlp"
         said = f"IPOPT polish of the {best} seed" if best else "IPOPT polish"
     plan = None if res.plan is None else res.plan.replace(source=f"auto:{src}")
-    gap_info, gap_said = certificate_gap(sub, ctx.criterion)
+    gap_info, gap_said = certificate_gap(sub, ctx.criterion, ctx.model.cell is not None)
     info.update(gap_info)
     return replace(res, plan=plan, info=info, solve_time_s=time.perf_counter() - ctx.t_start,
                    message=f"{res.message}{'' if plan is None else f' Best plan: {said}.'}{gap_said}")
@@ -393,13 +407,18 @@ class AutoMethod(Method):
     name = "auto"
     modules = ("casadi",)
 
+    def check_options(self, options: Any) -> None:
+        """Validate auto's options and, eagerly, the options it passes to sub-methods."""
+        settings = AutoSettings.from_options(dict(options), _WHERE)
+        for name in ("exchange", "relax"):
+            sub = getattr(settings, f"{name}_options")
+            if sub is not None:
+                leaf_method(name).check_options(sub)
+
     def solve(self, problem: Problem) -> Result:
         t_start = time.perf_counter()
-        crit = criteria.get(problem.criterion, _WHERE)
         settings = AutoSettings.from_options(problem.options, _WHERE)
-        prior = None if problem.prior is None else np.asarray(problem.prior, dtype=float)
-        ctx, search = try_pattern(problem.model, problem.poses, crit, settings, problem.seed,
-                                  t_start, prior)
+        ctx, search = try_pattern(problem, settings, t_start)
         if ctx.bound is not None and (search.winner is not None or not screens(ctx)):
             ctx.bound.cancel()
         if search.winner is not None:

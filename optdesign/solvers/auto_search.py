@@ -28,6 +28,7 @@ from ..criteria import Bounds, Criterion
 from ..errors import OptdesignError
 from ..models import KinematicModel
 from ..result import CONVERGED, Result
+from .base import Problem
 from .feasibility import random_start
 from .nlp.engine import get_engine
 from .nlp.runs import RunRecord, Start, polish
@@ -71,19 +72,33 @@ BOUND_OPTIONS: tuple[dict[str, Any], ...] = (
 class _Context:
     """What every step reads: the problem, the settings and facts derived from them once."""
 
-    model: KinematicModel
-    criterion: Criterion
-    seed: int | None
+    problem: Problem
     settings: Any                             # AutoSettings
     m: int
     free: np.ndarray
     narrow: bool
     t_start: float
     deadline: float | None                    # max_time: a running NLP run is stopped
-    prior: np.ndarray | None = None           # M0 (SI): measured poses, tolerances
     effort: int = 1
     cap: float | None = None                  # time_budget: no new step starts after it
     bound: PendingRelaxation | None = None    # the screened search's bound, started early
+
+    @property
+    def model(self) -> KinematicModel:
+        return self.problem.model
+
+    @property
+    def criterion(self) -> Criterion:
+        return self.problem.criterion
+
+    @property
+    def seed(self) -> int | None:
+        return self.problem.seed
+
+    @property
+    def prior(self) -> np.ndarray | None:
+        """``M0`` (SI): measured poses, tolerances; None without a prior."""
+        return self.problem.prior
 
     def capped(self) -> bool:
         """Whether the time budget is spent (no new step may start)."""
@@ -153,7 +168,7 @@ def screenable(model: KinematicModel, criterion: Criterion, settings: Any,
     """What :func:`screens` asks beyond the joints: no prior, no measuring cell, the D or A
     criterion and the default candidate methods."""
     s = settings
-    return (prior is None and getattr(model, "cell", None) is None
+    return (prior is None and model.cell is None
             and criterion.name in ("D", "A") and getattr(criterion, "W", None) is None
             and tuple(s.methods) == DEFAULT_METHODS and s.exchange_options is None
             and s.relax_options is None)
@@ -220,7 +235,7 @@ def refine(ctx: _Context, search: Search) -> Search:
     basins. Not with a measuring cell (the local searches do not see its
     constraints). The search so far is unchanged; what it adds can only win."""
     if (not search.seeds or search.done or search.stopped or ctx.capped()
-            or getattr(ctx.model, "cell", None) is not None):
+            or ctx.model.cell is not None):
         return search
     # The methods' plans (the same at every effort), not the NLP's best (which depends on the
     # effort's variants): a higher effort then repeats this work and adds to it.

@@ -8,43 +8,89 @@ from __future__ import annotations
 
 import importlib.util
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
+import numpy as np
+
+from ..criteria import D, Bounds, Criterion
 from ..models import KinematicModel
+from ..models.base import poses_needed
 from ..result import Result
 
-__all__ = ["Method", "Problem", "CRITERIA"]
+__all__ = ["Method", "Problem", "CRITERIA", "poses_needed", "closed_form_bounds", "bound_scope"]
 
 CRITERIA = ("D", "A", "I")
 
 @dataclass(frozen=True)
 class Problem:
-    """A design problem; :func:`optdesign.design` checks the robot, count, criterion and seed.
+    """A design problem, built once by :func:`optdesign._augment.build_problem`.
+
+    Every method receives it and nothing else: the robot, count, criterion and seed are
+    checked, the prior resolved, the options validated before any method runs.
 
     Attributes
     ----------
     model : KinematicModel
+        The robot, with its measuring cell (``model.cell``) when it has one.
     poses : int or None
         Number of poses m (None: the method's natural count, e.g. the pattern's).
-    criterion : str or Criterion
-        ``"D"``, ``"A"``, or a Criterion object (the task criterion I carries its W).
+    criterion : Criterion
+        Always an object (the task criterion I carries its W).
     seed : int or None
         Seed for every random choice; the same seed gives the same plan.
     options : dict
-        Method-specific options, checked by the method when it starts (its settings
-        dataclass, e.g. :class:`optdesign.solvers.nlp.NLPSettings`).
+        Method-specific options (validated once by :meth:`Method.check_options`).
     prior : ndarray (p, p) or None
         Information known before the new poses (``M0``, SI units: measured poses, prior
-        tolerances); every method then optimises ``M0 + M(new)``.
+        tolerances, the robot file's ``[prior]``); every method then optimises ``M0 + M(new)``.
+    prior_info : Prior or None
+        The same prior with its source and std, for the report.
+    task_w : ndarray (p, p) or None
+        ``W`` of the task poses a D or A plan's report states its RMS task error over.
+    method : str
+        The registry name of the method asked for.
     """
 
     model: KinematicModel
     poses: int | None = None
-    criterion: Any = "D"
+    criterion: Criterion = D
     seed: int | None = None
     options: dict[str, Any] = field(default_factory=dict)
     prior: Any = None
+    prior_info: Any = None
+    task_w: Any = None
+    method: str = ""
+
+    @property
+    def cell(self) -> Any:
+        """The model's measuring cell (None: none)."""
+        return self.model.cell
+
+    @property
+    def prior_rank(self) -> int:
+        """The rank of ``M0`` (0 without a prior)."""
+        return 0 if self.prior is None else int(np.linalg.matrix_rank(np.asarray(self.prior)))
+
+    def min_poses(self) -> int:
+        """The fewest new poses that, with the prior, can identify every parameter."""
+        return poses_needed(self.model, self.prior_rank)
+
+    def derived(self, **changes: Any) -> "Problem":
+        """The same problem with some fields changed (a sub-method's count, criterion, options)."""
+        return replace(self, **changes)
+
+    def closed_form_bounds(self, m: int) -> Bounds | None:
+        """The model's closed-form bounds for ``m`` poses of this problem (Hadamard for planar
+        chains; with a prior, its augmentation form that includes ``M0``), or None."""
+        from ..evaluation import default_bounds
+
+        return default_bounds(self.model, m, self.prior)
+
+    def scope(self, m: int) -> str:
+        """A digest naming what a bound of this problem bounds: the model (kinematics, noise,
+        limits, cell), ``m``, ``M0`` and, for a task criterion, its W."""
+        return bound_scope(self.model, m, self.prior, self.criterion)
 
     def merged_options(self, defaults: Mapping[str, Any], method: str) -> dict[str, Any]:
         """The method's ``defaults`` updated by the user's options.
@@ -74,6 +120,21 @@ class Problem:
         return {**defaults, **self.options}
 
 
+def bound_scope(model: KinematicModel, m: int, prior: Any = None, criterion: Any = None) -> str:
+    """The digest of :meth:`Problem.scope` (also for :func:`optdesign.evaluate`'s problem)."""
+    import hashlib
+
+    from ..models.base import model_fingerprint
+
+    h = hashlib.sha256(model_fingerprint(model, int(m)).encode())
+    if prior is not None:
+        h.update(np.ascontiguousarray(np.round(np.asarray(prior, dtype=float), 12)).tobytes())
+    W = getattr(criterion, "W", None)
+    if W is not None:
+        h.update(np.ascontiguousarray(np.round(np.asarray(W, dtype=float), 12)).tobytes())
+    return h.hexdigest()[:32]
+
+
 class Method(ABC):
     """A design method backend."""
 
@@ -85,6 +146,9 @@ class Method(ABC):
     criteria: tuple[str, ...] = CRITERIA
     #: Whether it optimises ``Problem.prior + M(new)`` (measured poses, tolerances).
     supports_prior: bool = True
+
+    def check_options(self, options: Mapping[str, Any]) -> None:
+        """Raise InvalidInputError for an option this method does not accept (before it runs)."""
 
     def is_installed(self) -> bool:
         """True when every module this method needs can be imported (without importing it)."""

@@ -57,29 +57,27 @@ def _feasible(model: Any) -> Any:
     return lambda q: cell.feasible(model, q)
 
 
-def _bounds(sel: C.Bounds, source: str, model: Any, k: int, prior: Any
-            ) -> tuple[C.Bounds, str]:
-    """The certified bounds of the result: relaxation and, without a prior, the model's own.
+#: The bound's source when prior information is given (measured poses, tolerances).
+AUGMENTATION_SOURCE = "augmentation (prior information fixed)"
 
-    With prior information ``M0`` the relaxation is that of the approximate design with a
-    fixed part (the engine adds ``M0`` to every weighting), and the closed-form bounds of
-    plans without it (Hadamard) do not bound ``M0 + M``: they are dropped.
+
+def result_bounds(sel: C.Bounds, source: str, kind: str, problem: Problem, k: int) -> C.Bounds:
+    """The bounds of a candidate method's result, with their kind.
+
+    Over the joint box the relaxation (with ``M0`` fixed, the augmentation, when there is a
+    prior) is proven, and tightened by the model's closed-form bound of the same problem;
+    over sampled feasible poses of a cell it is an estimate, kept alone (the proven box
+    bound is the facade's, see :func:`optdesign._design.finish`).
     """
     from dataclasses import replace
 
-    from ..evaluation import default_bounds
-
-    if prior is not None:
-        source = AUGMENTATION_SOURCE
-    srcs = {name: source for name in sel.sources} or None
-    sel = replace(sel, source=source, sources=srcs or {})
-    if prior is not None:
-        return sel, source
-    return C.tightest(default_bounds(model, k), sel), source
-
-
-#: The bound's source when prior information is given (measured poses, tolerances).
-AUGMENTATION_SOURCE = "augmentation (prior information fixed)"
+    if problem.prior is not None:
+        source = AUGMENTATION_SOURCE if source == "relaxation" else f"{AUGMENTATION_SOURCE}, {source}"
+    sel = replace(sel, source=source, sources={name: source for name in sel.sources}, kind=kind,
+                  kinds={})
+    if kind != C.PROVEN:
+        return sel
+    return C.tightest(problem.closed_form_bounds(k), sel)
 
 
 def method_extras(prior: Any, crit: Any) -> dict[str, Any]:
@@ -115,7 +113,8 @@ def box_design(model: Any, k: int, crit: Any, st: CandidateSettings, rng: np.ran
                pipeline: str, prior: Any = None, where: str = "design") -> tuple[Any, str]:
     """The candidate pipeline over the model's joint box (or its cell's feasible poses).
 
-    Returns the engine's outcome and the source of its bound. The one place that sets the
+    Returns the engine's outcome and the source of its bound (:func:`bound_kind` of it says
+    whether it is proven). The one place that sets the
     candidates, box, periodic joints and feasibility up, so that ``evaluate``'s certified
     bound (:mod:`optdesign._certified_bounds`) is exactly the one ``relax`` reports.
     """
@@ -132,6 +131,12 @@ def box_design(model: Any, k: int, crit: Any, st: CandidateSettings, rng: np.ran
     return out, ("relaxation" if feasible is None else FEASIBLE_SOURCE)
 
 
+def bound_kind(source: str) -> str:
+    """The kind of the bound :func:`box_design` names by ``source``: proven over the joint
+    box, an estimate over the sampled feasible poses of a cell."""
+    return C.ESTIMATE if source == FEASIBLE_SOURCE else C.PROVEN
+
+
 class CandidateMethod(Method):
     """Design over candidate poses in the joint box; subclasses set ``name`` and ``pipeline``."""
 
@@ -146,9 +151,9 @@ class CandidateMethod(Method):
         :data:`OPTIONS`, and ``candidates``: kind names ("grid", "vertices", "random"), or
         an (N, n) array or :class:`~optdesign.plan.Plan` of poses to choose the plan among.
         """
-        from ..evaluation import default_bounds, evaluate
+        from ..evaluation import evaluate
 
-        model = problem.model
+        model, crit = problem.model, problem.criterion
         where = f"method {self.name!r}"
         options = dict(problem.options)
         user_q = None
@@ -156,43 +161,59 @@ class CandidateMethod(Method):
             user_q = self._user_poses(options.pop("candidates"), model, where)
             if model.cell is not None:
                 model.cell.require_feasible(model, user_q, f"the candidate poses given to {where}")
-        st = CandidateSettings.from_options(options, where, allowed=OPTIONS,
-                                            aliases={"candidates": "kinds"})
-        check_limit(st.n_candidates, "MAX_CANDIDATES", "the 'n_candidates' option", where)
-        crit = C.get(problem.criterion, "design")
+        st = self.settings(options)
         k = model.default_poses if problem.poses is None else int(problem.poses)
         rng = np.random.default_rng(problem.seed)
         scales = np.asarray(model.param_scales, dtype=float)
         if user_q is None:
             out, source = box_design(model, k, crit, st, rng, self.pipeline, problem.prior, where)
-            poses = out.poses
+            poses, kind = out.poses, bound_kind(source)
         else:
             out = design_on_blocks(model.weighted_jacobian(user_q), k, crit, scales, st, rng,
                                    self.pipeline, prior=problem.prior, where=where)
-            poses, source = user_q[out.indices], "relaxation over the given candidates"
-        bounds, source = _bounds(out.bounds, source, model, k, problem.prior)
+            # Proven for the problem asked: the plan is chosen among the given poses.
+            poses, source, kind = user_q[out.indices], "relaxation over the given candidates", C.PROVEN
+        bounds = result_bounds(out.bounds, source, kind, problem, k)
         plan = Plan(poses, model.joint_names, model.name, source=f"optdesign method {self.name}")
         ev = evaluate(model, plan, bounds, **method_extras(problem.prior, crit))
         M = C.information_matrix(model.weighted_jacobian(plan.q))
         if problem.prior is not None:
             M = M + problem.prior
         eff = crit.efficiency(crit.value(M, scales), bounds, model.n_params)
-        status = status_for(eff, hit_limit=out.hit_limit)
+        status = status_for(eff, kind=bounds.kind_of(crit.name), hit_limit=out.hit_limit)
+        said = bounds.sources.get(crit.name, bounds.source)
         if status == OPTIMAL:
-            msg = f"The plan reaches the {bounds.source} bound: it is optimal."
+            msg = f"The plan reaches the proven {said} bound: it is optimal."
         elif status == USER_LIMIT:
             msg = "An iteration cap stopped the exchange; the design is the best found."
         else:
-            msg = f"Converged; {crit.name}-efficiency {eff:.9f} against the {bounds.source} bound."
+            msg = (f"Converged; {crit.name}-efficiency {eff:.9f} against the {said} bound"
+                   f"{'' if kind == C.PROVEN else ' (an estimate, not a proof)'}.")
         if "kw_gap" in out.info:
+            over = "the joint box" if kind == C.PROVEN else "the sampled feasible poses of the cell"
             msg += (f" Relaxation bound certified to a KW gap of {out.info['kw_gap']:.1e} over "
-                    "the joint box (local search).")
+                    f"{over} (local search).")
         info = dict(out.info)
         info.update(n_poses=k, select_efficiency=out.efficiency,
                     relaxation_bounds={"log_det_max": out.bounds.log_det_max,
-                                       "a_min": out.bounds.a_min, "source": source})
+                                       "a_min": out.bounds.a_min, "source": source, "kind": kind})
         return Result(plan=plan, status=status, message=msg, method=self.name,
                       criterion=crit.name, evaluation=ev, bounds=bounds, info=info)
+
+    def settings(self, options: dict[str, Any]) -> CandidateSettings:
+        """The method's settings from ``options`` (without user candidate poses)."""
+        where = f"method {self.name!r}"
+        st = CandidateSettings.from_options(options, where, allowed=OPTIONS,
+                                            aliases={"candidates": "kinds"})
+        check_limit(st.n_candidates, "MAX_CANDIDATES", "the 'n_candidates' option", where)
+        return st
+
+    def check_options(self, options: Any) -> None:
+        """Validate ``options`` before the method runs (user candidate poses are checked then)."""
+        opts = dict(options)
+        if "candidates" in opts and not _is_kinds(opts["candidates"]):
+            opts.pop("candidates")
+        self.settings(opts)
 
     @staticmethod
     def _user_poses(value: Any, model: Any, where: str) -> np.ndarray:

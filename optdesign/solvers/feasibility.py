@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from ..result import CONVERGED, INFEASIBLE, OPTIMAL, SOLVER_ERROR, USER_LIMIT, Result
 
 __all__ = ["joint_box", "cell_constraints", "feasible_rows", "repair", "enforce_cell",
-           "REPAIR_CANDIDATES"]
+           "widened_estimate", "REPAIR_CANDIDATES"]
 
 Array = NDArray[np.float64]
 
@@ -140,7 +140,7 @@ def _scores(crit: Any, base: Array, Mc: Array, scales: Array) -> Array:
 
 
 def repair(model: Any, q: Array, bad: NDArray[np.int64], crit: Any, rng: Any = None,
-           n_candidates: int = REPAIR_CANDIDATES) -> Array:
+           n_candidates: int = REPAIR_CANDIDATES, prior: Any = None) -> Array:
     """``q`` with its poses ``bad`` replaced by feasible poses drawn from the cell.
 
     Each bad slot is filled greedily (the candidate that gives the best criterion with the
@@ -163,6 +163,8 @@ def repair(model: Any, q: Array, bad: NDArray[np.int64], crit: Any, rng: Any = N
     scales = np.asarray(model.param_scales, dtype=float)
     good = np.setdiff1d(np.arange(q.shape[0]), bad)
     M_rest = Mq[good].sum(axis=0)
+    if prior is not None:                      # the exchange improves M0 + M(new)
+        M_rest = M_rest + np.asarray(prior, dtype=float)
     p = M_rest.shape[0]
     # While the kept poses alone are singular, a small ridge lets the greedy fill compare.
     ridge = 1e-9 * max(1.0, float(np.trace(Mq.sum(axis=0)))) / p * np.eye(p)
@@ -184,122 +186,102 @@ def repair(model: Any, q: Array, bad: NDArray[np.int64], crit: Any, rng: Any = N
     return q
 
 
-def enforce_cell(model: Any, criterion: str, seed: int | None, res: Result) -> Result:
-    """``res`` when its plan satisfies the model's cell; else the repaired plan, or an error status.
+def enforce_cell(problem: Any, res: Result) -> Result:
+    """``res`` when its plan satisfies the model's cell; else the repaired plan, or no plan.
 
-    The one exact check every method's result passes (see the module docstring). The repaired
-    plan is re-evaluated against the result's bounds; its status is ``optimal`` only when it
-    reaches them, else ``converged``; the message names the constraints the plan violated.
+    The one exact check every method's result passes (see the module docstring). A plan
+    that violates the cell is never returned as a plan: it is repaired against feasible
+    poses of the cell (by ``problem``'s criterion, with its prior), or dropped (status
+    ``infeasible``, the message names the violated constraints). The status of a repaired
+    plan is decided by the facade's evaluation (:func:`optdesign._design.finish`).
     """
-    cell = getattr(model, "cell", None)
+    model = problem.model
+    cell = model.cell
     if cell is None or res.plan is None:
         return res
-    from .. import criteria as C
     from ..errors import InvalidInputError, OptdesignError
-    from ..evaluation import evaluate
 
     q = np.asarray(res.plan.q, dtype=float)
     ok = feasible_rows(model, q)
     info = dict(res.info)
     if ok.all():
         info["cell"] = {"feasible": True, "repaired_poses": []}
-        return _sampled_bound_is_no_proof(extend_sampled_bound(model, seed, replace(res, info=info)))
+        return replace(res, info=info)
     bad = np.flatnonzero(~ok)
     said = str(cell_verdict(model, q))
     counts = cell.violations(model, q).counts() if hasattr(cell, "violations") else {}
     info["cell"] = {"feasible": False, "violated": counts, "repaired_poses": []}
     if res.status not in (OPTIMAL, CONVERGED, USER_LIMIT):
-        # Already not a plan to use as it is (a Rule-2 seed, an infeasible pattern): say why.
+        # Not a plan to repair (a Rule-2 seed, a pattern that ignores the cell): no plan.
         msg = res.message if "measuring cell" in res.message else f"{said}. {res.message}"
-        return replace(res, info=info, message=msg)
-    crit = C.get(criterion, "design")
+        return replace(res, plan=None, evaluation=None, info=info,
+                       status=SOLVER_ERROR if res.status == SOLVER_ERROR else INFEASIBLE,
+                       message=f"{msg} No plan is returned.")
     try:
-        q2 = repair(model, q, bad, crit, rng=seed)
-        ev = evaluate(model, q2, res.bounds)
+        q2 = repair(model, q, bad, problem.criterion, rng=problem.seed, prior=problem.prior)
     except (InvalidInputError, OptdesignError) as e:
         status = INFEASIBLE if isinstance(e, InvalidInputError) else SOLVER_ERROR
-        return replace(res, status=status, info=info,
-                       message=f"{said}. No repair: {e} The plan is not to be used.")
+        return replace(res, plan=None, evaluation=None, status=status, info=info,
+                       message=f"{said}. No repair: {e} No plan is returned.")
     if not feasible_rows(model, q2).all():      # cannot happen: candidates are checked exactly
-        return replace(res, status=SOLVER_ERROR, info=info, message=f"{said}. The repair failed.")
-    M = C.information_matrix(model.weighted_jacobian(q2))
-    eff = crit.efficiency(crit.value(M, model.param_scales), res.bounds, model.n_params)
-    status = OPTIMAL if eff is not None and C.is_optimal(eff) else \
-        (USER_LIMIT if res.status == USER_LIMIT else CONVERGED)
+        return replace(res, plan=None, evaluation=None, status=SOLVER_ERROR, info=info,
+                       message=f"{said}. The repair failed; no plan is returned.")
     info["cell"].update(feasible=True, repaired_poses=[int(b) + 1 for b in bad])
-    eff_said = "" if eff is None else f"; {crit.name}-efficiency {eff:.6f} against the {res.bounds.source} bound"
     plan = res.plan.replace(q=q2, source=f"{res.plan.source} (cell repair)")
-    return _sampled_bound_is_no_proof(extend_sampled_bound(model, seed, replace(
-        res, plan=plan, status=status, evaluation=ev, info=info,
-        message=f"{said}. Repaired: those poses were exchanged against "
-                f"{REPAIR_CANDIDATES} feasible poses of the cell{eff_said}.")))
+    # Not proven optimal any more until the facade's evaluation says so.
+    status = CONVERGED if res.status == OPTIMAL else res.status
+    return replace(res, plan=plan, evaluation=None, info=info, status=status,
+                   message=f"{said}. Repaired: those poses were exchanged against "
+                           f"{REPAIR_CANDIDATES} feasible poses of the cell.")
 
 
-#: Feasible poses drawn beside the plan's for that relaxation: the plan's own poses already
-#: put it at the plan's value, and the larger of the old and new figures is kept (measured on
-#: ur5-cell, 20 poses: 2000 poses cost 1.8 s, 500 cost 0.45 s).
+#: Feasible poses drawn beside the plan's for the widened estimate: the plan's own poses
+#: already put it at the plan's value, and the larger of the old and new figures is kept
+#: (measured on ur5-cell, 20 poses: 2000 poses cost 1.8 s, 500 cost 0.45 s).
 EXTEND_CANDIDATES = 500
+#: The seed of those poses: fixed, so that ``evaluate`` widens an estimate as ``design`` did.
+EXTEND_SEED = 0
 
 #: How the bound's source reads once the plan's poses have joined the sampled feasible poses.
 EXTENDED_SOURCE = f"{FEASIBLE_SOURCE}, with the plan's poses"
 
 
-def extend_sampled_bound(model: Any, seed: int | None, res: Result) -> Result:
-    """When the plan beats the bound over the sampled feasible poses, redo it with the plan's.
+def widened_estimate(model: Any, q: Array, b: Any, criteria: tuple[Any, ...],
+                     prior: Any = None) -> Any:
+    """The estimate ``b`` over sampled feasible poses, widened when plan ``q`` beats it.
 
-    That bound is the relaxation over the feasible poses found; the NLP, which moves along
-    the cell's constraint boundaries, can find better poses than the sampling did, and the
-    plan then "beats the bound" (an efficiency above 1, a bound that bounds nothing). The
-    relaxation over the cell's candidates *and the plan's poses* is at least the plan's
-    value, so the efficiency against it is at most 1; each criterion keeps the larger of
-    the two figures (both estimate the optimum over the feasible set from below).
+    That estimate is the relaxation over the feasible poses found; the NLP, which moves
+    along the cell's constraint boundaries, can find better poses than the sampling did, and
+    the plan then "beats the bound" (an efficiency above 1, a bound that bounds nothing). The
+    relaxation over the cell's candidates (fixed seed :data:`EXTEND_SEED`) *and the plan's
+    poses*, with the prior fixed, is at least the plan's value, so the efficiency against it
+    is at most 1; each criterion keeps the larger of the two figures (both estimate the
+    optimum over the feasible set from below). The same plan always gives the same figure.
     """
-    ev, b = res.evaluation, res.bounds
-    if ev is None or b is None or "feasible poses of the cell" not in b.source or \
-            not any(e is not None and e > 1.0 + 1e-9 for e in (ev.d_efficiency, ev.a_efficiency)):
-        return res
     from .. import criteria as C
     from ..candidates import normalise
     from ..candidates.certificate import bounds_for, figures
     from ..candidates.relax import relax
-    from ..evaluation import evaluate
 
-    q = np.asarray(res.plan.q, dtype=float)
+    q = np.atleast_2d(np.asarray(q, dtype=float))
     k, p = q.shape[0], model.n_params
-    cand = cell_candidates(model, EXTEND_CANDIDATES, np.random.default_rng(seed))
+    M = C.information_matrix(model.weighted_jacobian(q))
+    if prior is not None:
+        M = M + prior
+    scales = np.asarray(model.param_scales, dtype=float)
+    beaten = [c for c in criteria if c.efficiency(c.value(M, scales), b, p) is None
+              or c.efficiency(c.value(M, scales), b, p) > 1.0 + 1e-12]
+    if not beaten:
+        return b
+    cand = cell_candidates(model, EXTEND_CANDIDATES, np.random.default_rng(EXTEND_SEED))
     q_c = q if cand is None else np.vstack([cand, q])
     Bn, scale = normalise(np.asarray(model.weighted_jacobian(q_c), dtype=float))
-    scales = np.asarray(model.param_scales, dtype=float)
-    fig = {}
-    for crit in (C.D, C.A):
-        rel = relax(Bn, crit, scales, tol=1e-7)
-        fig[crit] = figures(Bn, rel.weights, crit, scales)
+    P0 = None if prior is None else scale.information(prior) / k
+    fig = {c: figures(Bn, relax(Bn, c, scales, tol=1e-7, prior=P0).weights, c, scales, prior=P0)
+           for c in beaten}
     new = scale.bounds(bounds_for(fig, p, k), EXTENDED_SOURCE)
-    bounds = C.Bounds(max(b.log_det_max, new.log_det_max), min(b.a_min, new.a_min), EXTENDED_SOURCE)
-    info = dict(res.info, bound_before_plan_poses={"log_det_max": b.log_det_max, "a_min_m2": b.a_min})
-    return replace(res, bounds=bounds, evaluation=evaluate(model, q, bounds), info=info,
-                   message=f"{res.message} The plan beat the relaxation over the sampled feasible "
-                           f"poses; the bound is now that relaxation with the plan's poses added.")
-
-
-def _sampled_bound_is_no_proof(res: Result) -> Result:
-    """A plan reaching the bound over the *sampled* feasible poses is not proven optimal.
-
-    That bound maximises the sensitivity over the feasible poses found (candidates + local
-    search), not over the whole feasible set (a plan that beat it has had its poses added:
-    :func:`extend_sampled_bound`). So such a result is ``converged``, and its message says
-    what the bound is.
-    """
-    src = "" if res.bounds is None else res.bounds.source
-    if res.status != OPTIMAL or "feasible poses of the cell" not in src:
-        return res
-    eff = None if res.evaluation is None else (res.evaluation.d_efficiency if res.criterion == "D"
-                                                else res.evaluation.a_efficiency)
-    said = "" if eff is None else f"{res.criterion}-efficiency {eff:.6f} "
-    return replace(res, status=CONVERGED,
-                   message=f"Converged; {said}against the {src}: the bound covers the feasible "
-                           f"poses found, it is not a proof of optimality.")
-
+    return C.widest(b, C.Bounds(new.log_det_max, new.a_min, EXTENDED_SOURCE, new.linear_min,
+                                kind=C.ESTIMATE, scope=None if b is None else b.scope))
 
 
 def is_user_poses(value: Any) -> bool:

@@ -13,8 +13,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..criteria import A, Bounds, Criterion, D, information_matrix, is_optimal
-from ..errors import NotIdentifiableError, OptdesignError
+from ..errors import NotIdentifiableError
 from ..evaluation import default_bounds, evaluate
+from ..prior import Prior
 from ..models import KinematicModel
 from ..plan import Plan
 from .feasibility import feasible_rows
@@ -39,11 +40,9 @@ class RunLike(Protocol):
 
 
 def model_bounds(model: KinematicModel, m: int) -> Bounds | None:
-    """The model's closed-form bounds (Hadamard for planar chains), or None."""
-    try:
-        return default_bounds(model, m)
-    except OptdesignError:
-        return None
+    """The model's closed-form bounds for m poses without a prior (Hadamard for planar
+    chains), or None (:func:`optdesign.evaluation.default_bounds`)."""
+    return default_bounds(model, m)
 
 
 def plan_figures(model: KinematicModel, q: Array, criterion: Criterion,
@@ -94,11 +93,9 @@ def best_result(model: KinematicModel, runs: Sequence[RunLike], criterion: Crite
     value, label, q, status, detail = best
     plan = Plan(q, model.joint_names, model.name, method)
     try:
-        ev = evaluate(model, plan, bounds)
+        ev = evaluate(model, plan, bounds, prior=None if prior is None else Prior(prior, None, "prior"))
     except NotIdentifiableError:
-        if prior is None:
-            raise
-        ev = None       # the plan alone need not identify the parameters: the prior helps it
+        ev = None       # reported by the facade, which evaluates every result once
     info.update(best_start=label, ipopt_status=detail)
     M = information_matrix(model.weighted_jacobian(q))
     if prior is not None:
@@ -107,7 +104,8 @@ def best_result(model: KinematicModel, runs: Sequence[RunLike], criterion: Crite
     # A plan that reaches the certified bound is optimal whatever IPOPT said of its run: the
     # certificate does not depend on the solver. The time limit outranks a failed last run.
     failed = status == SOLVER_ERROR and not stopped_by_time and not is_optimal(eff)
-    final = status_for(eff, hit_limit=stopped_by_time or status == USER_LIMIT, failed=failed)
+    final = status_for(eff, kind=None if bounds is None else bounds.kind_of(criterion.name),
+                       hit_limit=stopped_by_time or status == USER_LIMIT, failed=failed)
     msg = result_message(final, criterion, bounds, eff, len(runs), label, detail, stopped_by_time)
     return Result(plan, final, msg, method, criterion.name, ev, bounds, elapsed, info)
 

@@ -14,6 +14,7 @@ adds the Gray-code patterns, which need fewer poses for long chains.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 from ..errors import NotIdentifiableError
 from ..evaluation import evaluate
@@ -31,6 +32,10 @@ class PatternMethod(Method):
     modules = ()
     criteria = ("D", "A")
     supports_prior = False      # a fixed geometric construction: it cannot complement M0
+
+    def check_options(self, options: Any) -> None:
+        """Raise InvalidInputError for an option other than ``family``."""
+        Problem(model=None, options=dict(options)).merged_options({"family": "paper"}, self.name)  # type: ignore[arg-type]
 
     def solve(self, problem: Problem) -> Result:
         from ..patterns import pattern_plan
@@ -55,5 +60,5 @@ class PatternMethod(Method):
         if said is not None:        # the pattern ignores the cell: say so, never "optimal"
             status, message = INFEASIBLE, f"{said} ({pr.message})"
         return Result(plan=plan, status=status, message=message, method=self.name,
-                      criterion=problem.criterion, evaluation=ev,
+                      criterion=problem.criterion.name, evaluation=ev,
                       bounds=None if ev is None else ev.bounds, solve_time_s=elapsed, info=info)

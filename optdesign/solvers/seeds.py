@@ -13,39 +13,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..criteria import Criterion
-from ..errors import NotIdentifiableError, OptdesignError
+from typing import TYPE_CHECKING
+
+from ..errors import InvalidInputError, NotIdentifiableError, OptdesignError
 from ..models import KinematicModel
 from ..plan import Plan
 from ..result import Result
 
 __all__ = ["as_start", "initial_seeds", "pattern_seeds", "method_seeds", "call_method",
-           "wide_joint_variants", "narrow_joints", "periodic_joints", "default_pose_count",
-           "check_pose_count"]
+           "wide_joint_variants", "narrow_joints", "periodic_joints"]
+
+if TYPE_CHECKING:
+    from .base import Problem
 
 Array = NDArray[np.float64]
 Seed = tuple[str, Array]
-
-
-def default_pose_count(model: KinematicModel) -> int:
-    """Poses when neither the user nor a pattern fixes the count: ``2 ceil(p / r)``.
-
-    Twice the fewest that can identify the p parameters from r measured coordinates per pose
-    (the candidate methods use the same default).
-    """
-    return 2 * (-(-model.n_params // model.n_meas))
-
-
-def check_pose_count(model: KinematicModel, m: int, prior: Any = None) -> None:
-    """Raise NotIdentifiableError when m poses cannot identify the model's parameters.
-
-    With prior information ``M0`` (p, p) the poses need only complete its rank.
-    """
-    known = 0 if prior is None else int(np.linalg.matrix_rank(np.asarray(prior, dtype=float)))
-    if m < 1 or m * model.n_meas + known < model.n_params:
-        raise NotIdentifiableError(
-            f"{m} pose(s) give {m * model.n_meas} measurements for {model.n_params} parameters of "
-            f"{model.name!r}: at least {-(-model.n_params // model.n_meas)} poses are needed.")
 
 
 def as_start(q: Any, model: KinematicModel, m: int) -> Array | None:
@@ -116,32 +98,37 @@ def pattern_seeds(model: KinematicModel, m: int | None) -> tuple[list[Seed], Any
     return seeds, res, time.perf_counter() - t0, count
 
 
-def call_method(name: str, model: KinematicModel, poses: int | None, criterion: Criterion,
-                seed: int | None, options: dict[str, Any] | None = None, *,
-                prior: Any = None) -> tuple[Result | None, float, str | None]:
-    """Run registry method ``name``; never raise for its failures (bad input included).
+def call_method(name: str, problem: "Problem", options: dict[str, Any] | None = None
+                ) -> tuple[Result | None, float, str | None]:
+    """Run registry method ``name`` on ``problem`` (its count, criterion and prior) with
+    ``options``; a failure of the method is reported, never raised, but bad input is.
 
     Returns
     -------
     result : Result or None
-        None when the method does not support the criterion, or raised.
+        None when the method does not support the criterion, or failed.
     seconds : float
         Wall-clock time spent.
     error : str or None
         Why there is no result (the error message).
+
+    Raises
+    ------
+    InvalidInputError
+        The options are not the method's: a user's typo is never a sub-method "error".
     """
-    from .base import Problem
     from .leaves import leaf_method
 
     t0 = time.perf_counter()
+    method = leaf_method(name)
+    if problem.criterion.name not in method.criteria:
+        return None, 0.0, f"does not support criterion {problem.criterion.name}"
     try:
-        method = leaf_method(name)
-        if criterion.name not in method.criteria:
-            return None, 0.0, f"does not support criterion {criterion.name}"
-        # A task criterion carries its weight matrix: pass the object, not its name.
-        crit = criterion.name if criterion.name in ("D", "A") else criterion
-        res = method.solve(Problem(model=model, poses=poses, criterion=crit, seed=seed,
-                                   options=dict(options or {}), prior=prior))
+        res = method.solve(problem.derived(options=dict(options or {}), method=name))
+    except NotIdentifiableError as e:   # e.g. too few feasible candidates: the method's failure
+        return None, time.perf_counter() - t0, f"{type(e).__name__}: {e}"
+    except InvalidInputError:
+        raise
     except (OptdesignError, ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
         return None, time.perf_counter() - t0, f"{type(e).__name__}: {e}"
     return res, time.perf_counter() - t0, None

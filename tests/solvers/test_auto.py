@@ -43,8 +43,9 @@ class Calls:
         self.bound_source = bound_source
         self.reject_options = reject_options
 
-    def __call__(self, name: str, model: Any, m: int, criterion: str, seed: Any,
+    def __call__(self, name: str, problem: Any,
                  options: dict | None = None) -> tuple[Result | None, float, str | None]:
+        model, m, criterion = problem.model, problem.poses, problem.criterion.name
         options = dict(options or {})
         self.log.append((name, criterion, options))
         if self.reject_options and options:
@@ -132,7 +133,8 @@ def test_seed_at_bound_wins_unpolished(tight: PlanarModel, monkeypatch: pytest.M
     best = optdesign.design(tight, poses=12, method="nlp", seed=0, n_starts=3, seed_methods=())
     ld, a = _value(tight, best.plan.q, "D"), -_value(tight, best.plan.q, "A")
 
-    def call(name: str, model: Any, m: int, criterion: str, seed: Any, options: Any = None):
+    def call(name: str, problem: Any, options: Any = None):
+        model, criterion = problem.model, problem.criterion.name
         b = Bounds(ld, a, "relaxation")   # pretend a relaxation certified this plan
         plan = Plan(best.plan.q, model.joint_names, model.name, name)
         return Result(plan, "optimal", "stand-in", name, criterion, evaluate(model, plan, b), b), 0.0, None

@@ -13,7 +13,8 @@ import optdesign
 from optdesign import criteria as C
 from optdesign.models import PlanarModel
 from optdesign.result import status_for
-from optdesign.solvers.multistart import best_result, model_bounds, plan_figures
+from optdesign.evaluation import default_bounds
+from optdesign.solvers.multistart import best_result, plan_figures
 
 
 @dataclass
@@ -48,7 +49,7 @@ def _runs(arm: PlanarModel, crit: C.Criterion, n: int = 5) -> list[Run]:
 def test_best_run_wins_and_infeasible_never(arm: PlanarModel, crit: C.Criterion) -> None:
     runs = _runs(arm, crit)
     best = max(runs, key=lambda r: crit.score(r.value))
-    res = best_result(arm, runs, crit, model_bounds(arm, 3), "nlp", time.perf_counter(), {})
+    res = best_result(arm, runs, crit, default_bounds(arm, 3), "nlp", time.perf_counter(), {})
     assert res.info["best_start"] == best.label
     np.testing.assert_array_equal(res.plan.q, best.q)
     best.feasible = False

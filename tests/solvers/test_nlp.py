@@ -255,10 +255,11 @@ def test_non_planar_model(method: str) -> None:
     res = optdesign.design(model, poses=6, method=method, seed=0)
     assert res.status == "converged"
     model.check_plan(res.plan.q, "test", tol=0.0)
-    if method == "nlp":
-        assert res.bounds is None          # no closed-form bound for this robot
-    elif res.bounds is not None:           # auto with a relaxation in the build
+    # No closed-form bound for this robot: the result is stated against the certified
+    # relaxation bound (as evaluate states it), which the plan cannot beat.
+    if res.bounds is not None:
         assert res.evaluation.log_det <= res.bounds.log_det_max + 1e-9
+        assert res.evaluation.d_efficiency == optdesign.evaluate(model, res.plan).d_efficiency
     rng = np.random.default_rng(1)
     best_random = max(-_criterion(model, model.random_poses(6, rng), "D") for _ in range(300))
     assert -_criterion(model, res.plan.q, "D") > best_random

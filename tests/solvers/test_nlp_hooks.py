@@ -59,23 +59,31 @@ def test_prior_enters_objective_gradient_and_hessian(arm: PlanarModel, crit) -> 
     np.testing.assert_allclose(d.hess, H_fd, atol=1e-6 * max(1, np.abs(H_fd).max()))
 
 
-def test_design_with_a_prior_optimises_the_total_information(arm: PlanarModel) -> None:
+def test_a_prior_problem_optimises_the_total_information(arm: PlanarModel) -> None:
+    from optdesign.solvers.base import Problem
+    from optdesign.solvers.nlp import NLPMethod
+
     P = 50.0 * _prior(arm, 1)
-    with_p = optdesign.design(arm, poses=3, method="nlp", seed=0, n_starts=4, prior=P)
+    opts = {"n_starts": 4}
+    with_p = NLPMethod().solve(Problem(model=arm, poses=3, criterion=C.D, seed=0, options=opts,
+                                       prior=P))
     without = optdesign.design(arm, poses=3, method="nlp", seed=0, n_starts=4)
     total = [C.log_det(C.information_matrix(arm.weighted_jacobian(r.plan.q)) + P)
              for r in (with_p, without)]
     assert total[0] >= total[1] - 1e-9
-    assert with_p.bounds is None          # the bounds of plans without the prior do not apply
+    # The bound is Hadamard's augmentation form, with diag(M0): the total cannot beat it.
+    d = 3 * arm.information_diagonal_per_pose() + np.diag(P)
+    assert with_p.bounds.log_det_max == pytest.approx(np.sum(np.log(d)), rel=1e-12)
+    assert total[0] <= with_p.bounds.log_det_max + 1e-9
     # The runs record the criterion of the total information.
     best = with_p.info["runs"][0]
     assert np.isfinite(best["log_det"])
 
 
-def test_prior_of_the_wrong_shape_is_one_line(arm: PlanarModel) -> None:
-    with pytest.raises(InvalidInputError, match="'prior'") as e:
+def test_the_prior_comes_from_the_problem_only(arm: PlanarModel) -> None:
+    with pytest.raises(InvalidInputError, match="prior") as e:
         optdesign.design(arm, poses=3, method="nlp", prior=np.eye(4))
-    assert "\n" not in str(e.value)
+    assert "\n" not in str(e.value) and "Unknown option" in str(e.value)
 
 
 def test_constraints_are_honoured(arm: PlanarModel) -> None:

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 import optdesign
+from optdesign.models.base import poses_needed
+from optdesign.solvers.base import Problem
 from optdesign import criteria as C
 from optdesign.models import PlanarModel
 from optdesign.plan import Plan
@@ -78,15 +80,28 @@ def test_pattern_seeds_of_the_paper_robot_and_none_for_a_spatial_arm() -> None:
     assert (seeds, count) == ([], None)
 
 
-def test_call_method_reports_failures_instead_of_raising(arm: PlanarModel) -> None:
-    res, _, err = S.call_method("exchange", arm, 2, C.D, 0, {"bogus": 1})
-    assert res is None and err.startswith("InvalidInputError") and "bogus" in err
-    res, _, err = S.call_method("pattern", arm, 2, C.D, 0)
+def test_call_method_raises_bad_options_and_reports_failures(arm: PlanarModel, monkeypatch) -> None:
+    problem = Problem(model=arm, poses=2, criterion=C.D, seed=0)
+    # A user's typo is bad input, never a sub-method "error" kept in info.
+    with pytest.raises(optdesign.InvalidInputError, match="bogus"):
+        S.call_method("exchange", problem, {"bogus": 1})
+    res, _, err = S.call_method("pattern", problem)
     assert err is None and res.method == "pattern"
+    from optdesign.solvers.candidate import ExchangeMethod
+
+    def fail(self, problem):  # noqa: ANN001, ANN202
+        raise optdesign.NotIdentifiableError("singular")
+
+    monkeypatch.setattr(ExchangeMethod, "solve", fail)
+    res, _, err = S.call_method("exchange", problem)
+    assert res is None and err.startswith("NotIdentifiableError")
 
 
 def test_pose_counts(arm: PlanarModel) -> None:
-    assert S.default_pose_count(arm) == 4           # 4 parameters, 2 rows: twice the 2 needed
-    S.check_pose_count(arm, 2)
+    assert arm.default_poses == 4           # 4 parameters, 2 rows: twice the 2 needed
+    assert poses_needed(arm) == 2 and poses_needed(arm, 3) == 1 and poses_needed(arm, 4) == 1
+    from optdesign._augment import check_count
+
+    assert check_count(arm, 2) == 2
     with pytest.raises(optdesign.NotIdentifiableError):
-        S.check_pose_count(arm, 1)
+        check_count(arm, 1)

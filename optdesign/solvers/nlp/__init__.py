@@ -3,8 +3,8 @@
 The decision variables are the joint angles of the m poses, kept inside the joint limits by
 IPOPT's bounds (not constraints). The objective is
 
-* D: ``-log det M(q) / p``, with ``M(q) = M0 + sum_k Jw(q_k)^T Jw(q_k)`` (``M0`` the option
-  ``prior``, zero by default);
+* D: ``-log det M(q) / p``, with ``M(q) = M0 + sum_k Jw(q_k)^T Jw(q_k)`` (``M0`` the
+  problem's prior information, zero by default);
 * A: ``log trace(S M(q)^-1 S)``, ``S = diag(param_scales)``.
 
 Both are scale-free (the first is minus the log D-efficiency up to a constant), so one
@@ -35,8 +35,8 @@ from typing import Any, Callable, ClassVar
 import numpy as np
 
 from ... import criteria
-from ..._validation import (Array, Bool, Constraint, Instance, Int, NoneOr, Options, Real, Settings,
-                            Subset, check_array)
+from ..._validation import (Bool, Constraint, Instance, Int, NoneOr, Options, Real, Settings,
+                            Subset)
 from ..._validation import Callable as CallableC
 from ...criteria import Bounds
 from ...errors import InvalidInputError
@@ -45,9 +45,8 @@ from ..base import Method, Problem
 from ..feasibility import random_start
 from ..leaves import LEAF_METHODS
 from ...plan import Plan
-from ..multistart import best_result, model_bounds
-from ..seeds import (call_method, check_pose_count, default_pose_count, initial_seeds,
-                     method_seeds, pattern_seeds)
+from ..multistart import best_result
+from ..seeds import call_method, initial_seeds, method_seeds, pattern_seeds
 
 __all__ = ["NLPMethod", "NLPSettings"]
 
@@ -82,9 +81,6 @@ class NLPSettings(Settings):
         plans, "cold" for random starts).
     stop_at_bound : bool, default True
         Stop the multistart once a plan reaches the certified bound.
-    prior : ndarray (p, p), optional
-        Information already known (SI units, e.g. from poses measured before), added to
-        ``M(q)``. No certified bound covers it yet, so such a result has none.
     constraints : callable, optional
         ``constraints(Q) -> (g, lbg, ubg)``: CasADi expressions ``g`` of the symbolic (m, n)
         plan ``Q`` with ``lbg <= g <= ubg``, added to the IPOPT problem. A run whose plan
@@ -103,7 +99,6 @@ class NLPSettings(Settings):
         "hessian": Options("exact", "limited-memory"),
         "profile": NoneOr(Options("cold", "warm")),
         "stop_at_bound": Bool(),
-        "prior": NoneOr(Array(ndim=2)),
         "constraints": NoneOr(CallableC()),
     }
 
@@ -117,23 +112,11 @@ class NLPSettings(Settings):
     hessian: str = "exact"
     profile: str | None = None
     stop_at_bound: bool = True
-    prior: Any = None
     constraints: Callable[[Any], tuple[Any, Any, Any]] | None = None
-
-    def prior_for(self, p: int) -> np.ndarray | None:
-        """The prior information as a symmetric (p, p) array, or None."""
-        if self.prior is None:
-            return None
-        P = check_array(self.prior, "prior", _WHERE, shape=(p, p))
-        if not np.allclose(P, P.T, rtol=1e-10, atol=1e-12 * max(1.0, float(np.abs(P).max()))):
-            raise InvalidInputError(f"The 'prior' parameter of {_WHERE} must be a symmetric "
-                                    f"information matrix.")
-        return 0.5 * (P + P.T)
 
 
 def _count_and_pattern_seeds(model: Any, poses: int | None, use_pattern: bool,
-                             info: dict[str, Any], prior: Any = None
-                             ) -> tuple[int, list[tuple[str, np.ndarray]]]:
+                             info: dict[str, Any]) -> tuple[int, list[tuple[str, np.ndarray]]]:
     """The pose count (asked, the pattern's natural one, or the default) and the pattern seeds."""
     m, pattern = poses, []
     if use_pattern:
@@ -143,10 +126,7 @@ def _count_and_pattern_seeds(model: Any, poses: int | None, use_pattern: bool,
             pattern, _, _, _ = pattern_seeds(model, m)
         info["sub_methods"]["pattern"] = {"seconds": secs,
                                           "status": getattr(pat_res, "status", None)}
-    if m is None:
-        m = default_pose_count(model)
-    check_pose_count(model, m, prior)
-    return m, pattern
+    return (model.default_poses if m is None else m), pattern
 
 
 def _reached(runs: list[Any], crit: criteria.Criterion, bounds: Bounds | None, p: int,
@@ -165,24 +145,24 @@ class NLPMethod(Method):
     name = "nlp"
     modules = ("casadi",)
 
-    # long: one linear pass (options, prior, cell rows, seeds, runs, result), each step a call
+    def check_options(self, options: Any) -> None:
+        """Raise InvalidInputError for an option of :class:`NLPSettings` that is not one."""
+        NLPSettings.from_options(dict(options), _WHERE)
+
+    # long: one linear pass (options, cell rows, seeds, runs, result), each step a call
     def solve(self, problem: Problem) -> Result:
         from .runs import Start, polish
 
         t_start = time.perf_counter()
-        model, crit = problem.model, criteria.get(problem.criterion, _WHERE)
+        model, crit, prior = problem.model, problem.criterion, problem.prior
         s = NLPSettings.from_options(problem.options, _WHERE)
-        prior = s.prior_for(model.n_params)
-        if prior is None and problem.prior is not None:   # measured poses / tolerances
-            prior = np.asarray(problem.prior, dtype=float)
         seed_methods = tuple(s.seed_methods or ())
         info: dict[str, Any] = {"sub_methods": {}}
-        m, pattern = _count_and_pattern_seeds(model, problem.poses, "pattern" in seed_methods, info,
-                                          prior)
+        m, pattern = _count_and_pattern_seeds(model, problem.poses, "pattern" in seed_methods, info)
         deadline = None if s.max_time is None else t_start + float(s.max_time)
         seed_profile = s.profile or "warm"
-        # A prior changes the problem: the bounds of plans without it do not certify it.
-        bounds = None if prior is not None else criteria.tightest(model_bounds(model, m), s.bounds)
+        # The closed-form bound of this problem (with a prior, the form that includes M0).
+        bounds = criteria.tightest(problem.closed_form_bounds(m), s.bounds)
         seeds = initial_seeds(s.initial, model, m, _WHERE) + pattern
         runs: list[Any] = []
         stopped = False
@@ -198,7 +178,7 @@ class NLPMethod(Method):
         for name in seed_methods:
             if finished or name == "pattern":
                 continue
-            res, secs, err = call_method(name, model, m, crit, problem.seed, prior=prior)
+            res, secs, err = call_method(name, problem.derived(poses=m))
             info["sub_methods"][name] = {"seconds": secs, "error": err,
                                          "status": None if res is None else res.status}
             if res is None:
