@@ -182,7 +182,6 @@ def check_identifiable(model: KinematicModel) -> None:
             f"({C.singular_detail(M, model.param_names)}). Check for joints with no range.")
 
 
-# long: the one place every input of a design is converted and checked, in the order of the message a user sees first
 def build_problem(robot: Any, poses: Any, method: str, criterion: Any, seed: Any, *,
                   measured: Any = None, prior_std: Any = None, task: Any = None,
                   options: dict[str, Any] | None = None, where: str = "design") -> Any:
@@ -212,6 +211,7 @@ def build_problem(robot: Any, poses: Any, method: str, criterion: Any, seed: Any
                         "criterion", where, CRITERIA)
     if seed is not None:
         seed = check_int(seed, "seed", where, minimum=0)
+    asked = method
     if method == "auto" and is_user_poses(options.get("candidates")):
         method = "relax"    # the user's poses only: the plan is chosen among them
     backend = get_method(method)
@@ -227,7 +227,7 @@ def build_problem(robot: Any, poses: Any, method: str, criterion: Any, seed: Any
                       seed=seed, options=options,
                       prior=None if prior is None else np.array(prior.information, dtype=float),
                       prior_info=None if prior is None else display_prior(prior),
-                      task_w=report_task(model, name, task, where), method=method)
+                      task_w=report_task(model, name, task, where), method=asked)
     return problem, backend
 
 

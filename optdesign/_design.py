@@ -132,7 +132,12 @@ def finish(problem: Problem, res: Result) -> Result:
                          "n_measured": problem.prior_info.n_measured,
                          "rank": problem.prior_info.rank()}
     status, message = _status(problem, res, ev, bounds, box)
-    return replace(res, evaluation=ev, bounds=bounds, info=info, status=status, message=message)
+    method = res.method
+    if problem.method == "auto" and res.method != "auto":   # auto handed the problem on
+        info["sub_method"] = res.method
+        method, message = "auto", f"{message} (auto ran {res.method}: the plan is chosen among the given poses)"
+    return replace(res, evaluation=ev, bounds=bounds, info=info, status=status, message=message,
+                   method=method)
 
 
 def _status(problem: Problem, res: Result, ev: Any, bounds: Any, box: Any) -> tuple[str, str]:
