@@ -20,6 +20,7 @@ from .errors import InvalidInputError
 from .limits import check_limit
 from .io import as_model
 from .models import KinematicModel
+from .models.base import poses_needed
 from .target import Target, TargetResult
 from .target import fewest_poses as _search
 
@@ -84,7 +85,7 @@ def fewest_poses(robot: KinematicModel | str | Path, target_std_m: float | None 
     model = as_model(robot, "fewest_poses")
     prior = build_prior(model, measured, prior_std, "fewest_poses")
     known = 0 if prior is None else prior.rank()
-    start = max(1, -(-(model.n_params - known) // model.n_meas))
+    start = poses_needed(model, known)
     rms_crit: C.LinearCriterion | None = None
     if target.rms_m is not None:
         task_q = None if task is None else _task_poses(model, task)

@@ -142,3 +142,18 @@ def test_bounds_of_one_kind_combine_and_estimates_never_prove() -> None:
     from optdesign.result import status_for
 
     assert status_for(1.0, kind=C.ESTIMATE) == "converged" and status_for(1.0) == "optimal"
+
+
+def test_box_jacobian_carries_exact_derivatives_that_match_central_differences() -> None:
+    from optdesign.candidates.box import BoxJacobian, fd_blocks
+    from optdesign.solvers.candidate import _jacobian_of
+
+    model = optdesign.load_example("ur5")
+    jac = _jacobian_of(model)
+    assert isinstance(jac, BoxJacobian) and jac.derivatives is not None
+    q = model.random_poses(3, np.random.default_rng(2))
+    lo, hi = np.full(6, -np.inf), np.full(6, np.inf)
+    B, dB = fd_blocks(jac, q, lo, hi)
+    B_fd, dB_fd = fd_blocks(BoxJacobian(model.weighted_jacobian), q, lo, hi)
+    np.testing.assert_allclose(B, B_fd, rtol=1e-9, atol=1e-9 * np.abs(B_fd).max())
+    np.testing.assert_allclose(dB, dB_fd, atol=1e-6 * np.abs(dB_fd).max())

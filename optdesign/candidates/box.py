@@ -8,6 +8,7 @@ largest value found. :func:`polish_in_box` moves the k poses of an exact design 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -19,10 +20,30 @@ from ..criteria import Criterion
 from ..errors import InvalidInputError
 from .relax import information
 
-__all__ = ["batched_jacobian", "fd_blocks", "box_max", "polish_in_box", "top_distinct",
+__all__ = ["BoxJacobian", "batched_jacobian", "fd_blocks", "box_max", "polish_in_box", "top_distinct",
            "certify_box"]
 
 Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class BoxJacobian:
+    """A batched Jacobian ``(m, n) -> (m, r, p)`` with, optionally, its exact derivatives.
+
+    Attributes
+    ----------
+    jacobian : callable
+        ``q (m, n) -> B (m, r, p)``.
+    derivatives : callable or None
+        ``q (m, n) -> (B, dB)`` with ``dB`` (m, n, r, p), exact; None: central differences
+        (:func:`fd_blocks`).
+    """
+
+    jacobian: Callable[[Array], Array]
+    derivatives: Callable[[Array], tuple[Array, Array]] | None = None
+
+    def __call__(self, q: Array) -> Array:
+        return self.jacobian(q)
 
 
 def batched_jacobian(jac_fn: Callable[[Array], Array], lower: Array, upper: Array,
@@ -85,12 +106,11 @@ def fd_blocks(jac: Callable[[Array], Array], q: Array, lower: Array, upper: Arra
     """Blocks at poses q (m, n) and their derivatives by central differences, in one call.
 
     Returns ``B`` (m, r, p) and ``dB`` (m, n, r, p); the step is one-sided at a limit
-    (pass infinite limits for a periodic joint: its steps are never cut). A ``jac`` with a
-    ``derivatives`` attribute (``q -> (B, dB)``, exact) gives them instead.
+    (pass infinite limits for a periodic joint: its steps are never cut). A
+    :class:`BoxJacobian` with exact ``derivatives`` gives them instead.
     """
-    exact = getattr(jac, "derivatives", None)
-    if exact is not None:
-        return exact(q)
+    if isinstance(jac, BoxJacobian) and jac.derivatives is not None:
+        return jac.derivatives(q)
     m, n = q.shape
     E = np.eye(n) * h
     qp = np.minimum(q[:, None, :] + E[None], upper)

@@ -29,7 +29,7 @@ from .. import criteria as C
 from .._threads import with_single_blas_thread
 from ..criteria import Bounds, Criterion
 from ..errors import InvalidInputError, NotIdentifiableError
-from .box import certify_box, polish_in_box
+from .box import BoxJacobian, certify_box, polish_in_box
 from .certificate import bounds_for, figures
 from .feasible_box import certify_feasible
 from .exchange import ExchangeOutcome, exchange, refine
@@ -378,9 +378,9 @@ def design_in_box(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: Arra
                   where: str = "select_continuous") -> EngineOutcome:
     """Choose k poses in the box [lo, hi] from candidate poses q_c (N, n), ``B = jac(q_c)``.
 
-    ``jac`` is batched (m, n) -> (m, r, p); with a ``derivatives`` attribute (``q -> (B,
-    dB)``, dB (m, n, r, p)) the local searches use those exact derivatives instead of central
-    differences. The bound is certified over the box to the
+    ``jac`` is batched (m, n) -> (m, r, p); a :class:`~optdesign.candidates.box.BoxJacobian`
+    with ``derivatives`` (``q -> (B, dB)``, dB (m, n, r, p)) gives the local searches those
+    exact derivatives instead of central differences. The bound is certified over the box to the
     accuracy of the local search of the sensitivity; with ``settings.polish`` the best few
     distinct exchange optima are polished together in the box. ``feasible`` (optional,
     ``q -> bool (m,)``): the candidates are taken as feasible already; box maxima and
@@ -395,12 +395,10 @@ def design_in_box(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: Arra
     check_identifiable(Bn, k, where, prior_n)
     prior_k = None if prior_n is None else prior_n / k
 
-    def jacn(q: Array) -> Array:
-        return scale.blocks(jac(q))
-
-    exact = getattr(jac, "derivatives", None)
-    if exact is not None:        # the exact derivatives, in the same units (box.fd_blocks)
-        jacn.derivatives = lambda q: tuple(scale.blocks(a) for a in exact(q))  # type: ignore[attr-defined]
+    exact = jac.derivatives if isinstance(jac, BoxJacobian) else None
+    # The exact derivatives, when given, in the same units (box.fd_blocks).
+    jacn = BoxJacobian(lambda q: scale.blocks(jac(q)), None if exact is None else
+                       (lambda q: tuple(scale.blocks(a) for a in exact(q))))
 
     rel, val, smax, q_c, Bn, rounds_done, added = _box_rounds(jacn, lo, hi, q_c, Bn, crit,
                                                               scales, settings, prior_k, feasible,

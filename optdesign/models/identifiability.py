@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from .._validation import check_int, readonly
 from ..errors import InvalidInputError, NotIdentifiableError
-from .base import KinematicModel
+from .base import KinematicModel, poses_needed
 
 __all__ = ["IdentifiabilityReport", "BaseParameterModel", "identifiability_report",
            "identifiable_model", "require_identifiable", "numerical_rank", "MarkerOnAxisWarning",
@@ -180,9 +180,9 @@ def identifiability_report(model: KinematicModel, n_poses: int = 200, seed: int 
     if not (0.0 < tol < 1.0):
         raise InvalidInputError(f"The 'tol' parameter of identifiable_model must be in (0, 1). Got {tol!r} instead.")
     p = model.n_params
-    if n_poses * model.n_meas < p:
+    if n_poses < poses_needed(model):
         raise InvalidInputError(
-            f"The 'n_poses' parameter of identifiable_model must be at least {-(-p // model.n_meas)} "
+            f"The 'n_poses' parameter of identifiable_model must be at least {poses_needed(model)} "
             f"for {p} parameters and {model.n_meas} measured rows. Got {n_poses} instead.")
     A = _stacked(model, n_poses, seed)
     _, R, piv = qr(A, mode="economic", pivoting=True)

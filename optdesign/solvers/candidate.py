@@ -94,19 +94,12 @@ def method_extras(prior: Any, crit: Any) -> dict[str, Any]:
 
 def _jacobian_of(model: Any) -> Any:
     """The model's batched weighted Jacobian, with the exact derivatives of the per-pose
-    kernels attached for the box searches (:func:`optdesign.candidates.box.fd_blocks`) when
-    CasADi can build them for this model."""
+    kernels for the box searches (:func:`optdesign.candidates.box.fd_blocks`) when CasADi
+    can build them for this model."""
+    from ..candidates.box import BoxJacobian
     from .nlp.engine import pose_derivatives
 
-    pd = pose_derivatives(model)
-    if pd is None:
-        return model.weighted_jacobian
-
-    def jac(q: Any) -> Any:
-        return model.weighted_jacobian(q)
-
-    jac.derivatives = pd  # type: ignore[attr-defined]
-    return jac
+    return BoxJacobian(model.weighted_jacobian, pose_derivatives(model))
 
 
 def box_design(model: Any, k: int, crit: Any, st: CandidateSettings, rng: np.random.Generator,
