@@ -110,10 +110,13 @@ def _from_json(d: Any) -> C.Bounds | None:
         return None  # a foreign cache file: compute again
 
 
-def _cached(key: str, compute: Any) -> C.Bounds:
+def _cached(key: str, compute: Any) -> C.Bounds | None:
+    """The bound stored under ``key``, else ``compute()`` (stored); None when ``compute`` is."""
     if key not in _MEMORY:
         b = _from_json(cache.read("bounds", key))
         if b is None:
+            if compute is None:
+                return None
             b = compute()
             cache.write("bounds", key, _to_json(b) or {})
         _MEMORY[key] = b
@@ -121,13 +124,13 @@ def _cached(key: str, compute: Any) -> C.Bounds:
 
 
 def certified_bounds(model: KinematicModel, m: int, prior: Any = None,
-                     criterion: Any = None) -> C.Bounds | None:
+                     criterion: Any = None, cached_only: bool = False) -> C.Bounds | None:
     """Proven bounds for every plan of ``m`` poses of ``model`` with prior information
     ``prior`` (M0, (p, p)), over the joint box (the measuring cell ignored; cached).
 
     The model's closed-form bounds when it has them (planar chains) and the criterion needs
     no relaxation, else the relaxation bound of ``relax``; None when no bound can be
-    computed (too few poses).
+    computed (too few poses), or, with ``cached_only``, when it is not known yet.
     """
     from .evaluation import default_bounds
 
@@ -139,7 +142,8 @@ def certified_bounds(model: KinematicModel, m: int, prior: Any = None,
         return None
     box = model if model.cell is None else model.with_setup(cell=None)
     key = model_fingerprint(box, m, _digest(prior), _digest(getattr(criterion, "W", None)))
-    return C.tightest(closed, _cached(key, lambda: _relax_bounds(box, m, prior, criterion)))
+    return C.tightest(closed, _cached(key, None if cached_only else
+                                      (lambda: _relax_bounds(box, m, prior, criterion))))
 
 
 def feasible_estimate(model: KinematicModel, m: int, prior: Any = None,
@@ -155,6 +159,8 @@ def feasible_estimate(model: KinematicModel, m: int, prior: Any = None,
         b = _cached(key, lambda: _relax_bounds(model, m, prior, criterion))
     except OptdesignError:
         return None        # too few feasible poses to relax over: the plan's own widen it
+    if b is None:
+        return None
     return b if b.kind == C.ESTIMATE else C.Bounds(b.log_det_max, b.a_min, b.source,
                                                     dict(b.linear_min), kind=C.ESTIMATE)
 
@@ -164,8 +170,8 @@ def _criteria(criterion: Any) -> tuple[C.Criterion, ...]:
 
 
 def report_bounds(model: KinematicModel, q: Any, prior: Any = None, criterion: Any = None,
-                  found: C.Bounds | None = None, *, known: bool = False, remember: bool = False
-                  ) -> tuple[C.Bounds | None, C.Bounds | None]:
+                  found: C.Bounds | None = None, *, known: bool = False, remember: bool = False,
+                  compute: bool = True) -> tuple[C.Bounds | None, C.Bounds | None]:
     """``(bounds, box_bounds)`` plan ``q`` of this problem is reported against.
 
     Parameters
@@ -185,8 +191,10 @@ def report_bounds(model: KinematicModel, q: Any, prior: Any = None, criterion: A
         the design that produced the plan).
     remember : bool
         Keep the bounds reported as those of this problem (``design``).
-
-    The certified bound (or the cell's estimate) is computed when none is known.
+    compute : bool
+        Compute the certified bound over the box when no proven bound is known (seconds
+        for a spatial arm); else only a cached one is used. In a cell the estimate is always
+        computed (an efficiency against it needs it).
 
     Returns
     -------
@@ -212,7 +220,8 @@ def report_bounds(model: KinematicModel, q: Any, prior: Any = None, criterion: A
         from .errors import OptdesignError
 
         try:
-            proven = C.tightest(proven, certified_bounds(model, m, prior, criterion))
+            proven = C.tightest(proven, certified_bounds(model, m, prior, criterion,
+                                                         cached_only=not compute))
         except OptdesignError:
             pass        # no relaxation for this problem (e.g. too few candidates): no bound
     estimate = None

@@ -122,7 +122,10 @@ def finish(problem: Problem, res: Result) -> Result:
     # A bound over the user's candidate poses is this problem's only: not remembered for
     # evaluate, whose problem is the joint box.
     user_poses = is_user_poses(problem.options.get("candidates"))
-    bounds, box = report_bounds(model, q, problem.prior, crit, res.bounds, remember=not user_poses)
+    # Without a cell no relaxation is added to a method's run (its time stays its own): a
+    # result without a proven bound says so, unless one is already known for this problem.
+    bounds, box = report_bounds(model, q, problem.prior, crit, res.bounds, remember=not user_poses,
+                                compute=problem.cell is not None)
     task = crit if getattr(crit, "W", None) is not None else None
     ev = evaluate(model, res.plan, bounds, prior=problem.prior_info, task=task, where="design")
     ev = with_task_rms(with_cell(model, replace(ev, box_bounds=box)), problem.task_w)
