@@ -21,6 +21,20 @@ from optdesign import PlanarModel, load_example, load_plan
 PI = np.pi
 
 
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--run-slow", action="store_true", default=False,
+                     help="also run the tests marked slow (the whole generated problem matrix)")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if config.getoption("--run-slow"):
+        return
+    skip = pytest.mark.skip(reason="slow: give --run-slow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
+
+
 def paper_plan_eq10() -> np.ndarray:
     """The seed paper's plan (10) with the free angles (11), the shift 'pi_2' read as pi."""
     a = [0.0, -PI / 3, -2 * PI / 3]

@@ -279,8 +279,9 @@ def widened_estimate(model: Any, q: Array, b: Any, criteria: tuple[Any, ...],
     P0 = None if prior is None else scale.information(prior) / k
     fig = {c: figures(Bn, relax(Bn, c, scales, tol=1e-7, prior=P0).weights, c, scales, prior=P0)
            for c in beaten}
-    new = scale.bounds(bounds_for(fig, p, k), EXTENDED_SOURCE)
-    return C.widest(b, C.Bounds(new.log_det_max, new.a_min, EXTENDED_SOURCE, new.linear_min,
+    source = EXTENDED_SOURCE if prior is None else f"augmentation (prior information fixed), {EXTENDED_SOURCE}"
+    new = scale.bounds(bounds_for(fig, p, k), source)
+    return C.widest(b, C.Bounds(new.log_det_max, new.a_min, source, new.linear_min,
                                 kind=C.ESTIMATE, scope=None if b is None else b.scope))
 
 
