@@ -13,7 +13,7 @@ from ._threads import single_blas_thread
 from . import criteria as C
 from .models import KinematicModel
 from .result import CONVERGED, INFEASIBLE, OPTIMAL, USER_LIMIT, Result, status_for
-from ._augment import build_problem, check_count, check_identifiable, with_task_rms
+from ._augment import build_problem, check_count, with_task_rms
 from .solvers import Problem
 from .solvers.feasibility import enforce_cell, is_user_poses
 
@@ -33,8 +33,6 @@ def check_pose_count(model: KinematicModel, poses: Any) -> int:
     """
     return check_count(model, poses)
 
-
-_check_identifiable = check_identifiable
 
 
 @stop_on_ctrl_c()   # Ctrl-C anywhere in the call is never lost (see optdesign._interrupt)

@@ -64,7 +64,7 @@ class Bounds:
     kinds : dict
         The kind of each component, by criterion name.
     scope : str or None
-        The problem the bound was computed for (see :meth:`optdesign.solvers.Problem.scope`);
+        The problem the bound was computed for (:func:`optdesign.solvers.base.bound_scope`);
         None: not stated (a bound the caller vouches for).
     """
 

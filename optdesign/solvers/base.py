@@ -67,15 +67,6 @@ class Problem:
         """The model's measuring cell (None: none)."""
         return self.model.cell
 
-    @property
-    def prior_rank(self) -> int:
-        """The rank of ``M0`` (0 without a prior)."""
-        return 0 if self.prior is None else int(np.linalg.matrix_rank(np.asarray(self.prior)))
-
-    def min_poses(self) -> int:
-        """The fewest new poses that, with the prior, can identify every parameter."""
-        return poses_needed(self.model, self.prior_rank)
-
     def derived(self, **changes: Any) -> "Problem":
         """The same problem with some fields changed (a sub-method's count, criterion, options)."""
         return replace(self, **changes)
@@ -86,11 +77,6 @@ class Problem:
         from ..evaluation import default_bounds
 
         return default_bounds(self.model, m, self.prior)
-
-    def scope(self, m: int) -> str:
-        """A digest naming what a bound of this problem bounds: the model (kinematics, noise,
-        limits, cell), ``m``, ``M0`` and, for a task criterion, its W."""
-        return bound_scope(self.model, m, self.prior, self.criterion)
 
     def merged_options(self, defaults: Mapping[str, Any], method: str) -> dict[str, Any]:
         """The method's ``defaults`` updated by the user's options.
@@ -121,7 +107,8 @@ class Problem:
 
 
 def bound_scope(model: KinematicModel, m: int, prior: Any = None, criterion: Any = None) -> str:
-    """The digest of :meth:`Problem.scope` (also for :func:`optdesign.evaluate`'s problem)."""
+    """A digest naming what a bound bounds: the model (kinematics, noise, limits, cell),
+    ``m``, ``M0`` and, for a task criterion, its W (:attr:`optdesign.criteria.Bounds.scope`)."""
     import hashlib
 
     from ..models.base import model_fingerprint
