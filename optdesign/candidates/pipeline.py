@@ -32,6 +32,7 @@ from ..errors import InvalidInputError, NotIdentifiableError
 from .box import certify_box, polish_in_box
 from .certificate import bounds_for, figures
 from .feasible_box import certify_feasible
+from . import large as _large
 from .exchange import ExchangeOutcome, exchange, refine
 from .relax import RelaxOutcome, chol_inv, information, kw_threshold, relax, relax_cvxpy
 from .poses import Feasible
@@ -85,8 +86,12 @@ class EngineOutcome:
     info: dict[str, Any] = field(default_factory=dict)
 
 
-def check_identifiable(Bn: Array, k: int, where: str, prior: Array | None = None) -> None:
-    """Raise unless k of the candidates (with the prior) can identify all p parameters."""
+def check_identifiable(Bn: Array, k: int, where: str, prior: Array | None = None,
+                       mean_info: Array | None = None) -> None:
+    """Raise unless k of the candidates (with the prior) can identify all p parameters.
+
+    ``mean_info``: the candidates' mean information ``sum_i A_i / N``, when the caller has it.
+    """
     N, r, p = Bn.shape
     known = 0 if prior is None else int(np.linalg.matrix_rank(prior))
     if k * r + known < p:
@@ -94,7 +99,8 @@ def check_identifiable(Bn: Array, k: int, where: str, prior: Array | None = None
         raise NotIdentifiableError(
             f"Too few poses to identify the parameters: {k} x {r} rows for {p} parameters in "
             f"{where}{extra}; k must be at least {-(-(p - known) // r)}.")
-    M = C.information_matrix(Bn) / N + (0.0 if prior is None else prior)
+    M = C.information_matrix(Bn) / N if mean_info is None else mean_info
+    M = M + (0.0 if prior is None else prior)
     ev = np.linalg.eigvalsh(M)
     rank = int(np.sum(ev > RANK_TOL * max(ev[-1], 1e-300)))
     if rank < p:
@@ -153,13 +159,14 @@ def _start_pool(w: Array, sens: Callable[[], Array], p: int, full: Index) -> Ind
 def _exact(Bn: Array, w: Array, k: int, crit: Criterion, scales: Array, method: str,
            rng: np.random.Generator, st: CandidateSettings, where: str,
            prior: Array | None, prior_k: Array | None, exclude: Index | None,
-           staged: bool = False) -> tuple[ExchangeOutcome, Index]:
+           staged: bool = False, sens_all: Array | None = None) -> tuple[ExchangeOutcome, Index]:
     """The exact design of k distinct candidates for ``method``; returns (outcome, pool).
 
     ``staged`` (relax only): the starts run over a smaller pool (:func:`_start_pool`) and
-    the best few results are exchanged again over the whole pool.
+    the best few results are exchanged again over the whole pool. ``sens_all``: the
+    sensitivities at w, when the caller has them.
     """
-    cache: list[Array] = []
+    cache: list[Array] = [] if sens_all is None else [np.asarray(sens_all, dtype=float)]
 
     def sens() -> Array:
         """The sensitivity of every candidate at w, computed once when first needed."""
@@ -267,8 +274,15 @@ def design_on_blocks(B: Array, k: int, crit: Criterion, scales: Array, settings:
 
     ``prior`` (p, p) is the information already known (caller's units), added to every
     design's; ``exclude`` lists candidates that may not be chosen (e.g. already measured).
+    Above :data:`.large.LARGE_N` candidates (numpy relaxation) the chunked pipeline of
+    :mod:`.pipeline_large` runs instead: the blocks are never copied whole, the relaxation is
+    screened, and the design is never worse than the same pipeline's on a subsample.
     """
     N, r, p = B.shape
+    if N > _large.LARGE_N and settings.relax_solver == "numpy":
+        from .pipeline_large import design_large
+
+        return design_large(B, k, crit, scales, settings, rng, method, prior, exclude, where)
     check_count(N, k, where, exclude)
     Bn, scale = normalise(B)
     prior_n = scale.information(prior)

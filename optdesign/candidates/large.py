@@ -1,0 +1,221 @@
+r"""The relaxation over very many candidate blocks: chunked passes, screening, column generation.
+
+Above :data:`LARGE_N` candidates the blocks are never copied or normalised as a whole (the
+caller's (N, r, p) array is read in chunks of :data:`CHUNK` candidates, times the
+normalisation factor ``c`` on the fly), and the relaxation runs in outer rounds of column
+generation: the barrier Newton method of :mod:`.relax` on a working set T of candidates (a
+random subsample first), then one pass over the candidates still in play computes every
+sensitivity at the weights found, and the most violating ones join T. A pass is a
+(chunk r, p) x (p, p) product in float32 (half the time and memory of float64); the few
+candidates within :data:`F32_MARGIN` of the largest sensitivity are recomputed in float64,
+so the certificate's figure is exact.
+
+Screening (D, no prior)
+-----------------------
+For weights w with ``M = M(w)``, ``d_i = trace(M^-1 A_i)`` and ``eps = max_i d_i - p``,
+no candidate with ``d_i < H(eps) = p (1 + eps/2 - sqrt(eps (4 + eps - 4/p)) / 2)`` can
+support a D-optimal design (Harman & Pronzato 2007, for blocks of any rank r). Proof:
+with an optimal ``M*`` and ``Z = M^-1/2 M* M^-1/2``, ``trace Z = sum_j w*_j d_j <= p +
+eps`` and ``trace Z^-1 = sum_j w_j d_j(w*) <= p`` (the equivalence theorem), so the
+smallest eigenvalue t of Z satisfies ``1/t + (p-1)^2 / (p + eps - t) <= p``, i.e. ``t >=
+H(eps) / p``; a support point i of ``w*`` has ``p = d_i(w*) = trace(Z^-1 M^-1/2 A_i
+M^-1/2) <= d_i / t``. The optimum over the candidates kept is therefore the optimum over
+all of them, and so is its certificate: dropped candidates never need another pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..criteria import Criterion
+from .certificate import prior_block
+from .relax import SUPPORT_REL, RelaxOutcome, chol_inv, information, kw_threshold, relax
+
+__all__ = ["LARGE_N", "SUBSAMPLE", "LargeRelax", "information_sum", "sensitivities",
+           "screen_threshold", "fingerprint", "relax_large", "figures_large"]
+
+Array = NDArray[np.float64]
+Index = NDArray[np.int64]
+
+#: Above this many candidates, :func:`.pipeline.design_on_blocks` takes the chunked path.
+LARGE_N = 50_000
+#: Size of the random subsample whose relaxation starts the outer rounds (and whose exact
+#: design seeds the exchange over all candidates).
+SUBSAMPLE = 10_000
+#: Candidates per chunk of a pass (a float32 chunk of UR5 blocks is 5 MB).
+CHUNK = 16_384
+#: Relative margin of the float32 sensitivities: those within it of the largest (or of the
+#: screening threshold) are recomputed, or kept, as if they were exact.
+F32_MARGIN = 1e-4
+#: Outer rounds at most, and most violating candidates added per round.
+MAX_OUTER, ADD = 12, 4_000
+
+
+@dataclass(frozen=True)
+class LargeRelax:
+    """The relaxation over all candidates and the figures the pipeline needs from it.
+
+    Attributes
+    ----------
+    relax : RelaxOutcome
+        Weights over all N candidates (zero off the working set); ``sens_max`` and ``gap``
+        are over the candidates kept by the screening, which hold every optimal design's
+        support (so they certify the optimum over all candidates).
+    sens : (N,) float32
+        Sensitivities at the final weights over the kept candidates (``-inf`` for dropped).
+    dropped : int
+        Candidates removed by the screening.
+    rounds : int
+        Outer rounds (one pass over the kept candidates each).
+    """
+
+    relax: RelaxOutcome
+    sens: NDArray[np.float32]
+    dropped: int
+    rounds: int
+
+
+def _chunks(N: int) -> range:
+    return range(0, N, CHUNK)
+
+
+def information_sum(B: Array) -> Array:
+    """``sum_i B_i^T B_i`` in chunks (no copy of B), float64."""
+    N, r, p = B.shape
+    M = np.zeros((p, p))
+    for s in _chunks(N):
+        F = B[s:s + CHUNK].reshape(-1, p)
+        M += F.T @ F
+    return M
+
+
+def fingerprint(B: Array) -> tuple[float, float]:
+    """Two random projections of all entries of B: a change of any entry changes them
+    (almost surely); one matrix-vector pass instead of hashing 600 MB."""
+    N, r, p = B.shape
+    g = np.random.default_rng(12345)
+    v = g.standard_normal((r * p, 2))
+    out = np.zeros(2)
+    for s in _chunks(N):
+        u = np.random.default_rng(s).standard_normal((min(CHUNK, N - s), 2))
+        out += np.einsum("ij,ij->j", B[s:s + CHUNK].reshape(-1, r * p) @ v, u)
+    return float(out[0]), float(out[1])
+
+
+def sensitivities(B: Array, c: float, F: Array, idx: Index | None = None) -> NDArray[np.float32]:
+    """``||c B_i F||_F^2`` for the candidates ``idx`` (all by default), in float32 chunks."""
+    N, r, p = B.shape
+    F32 = (c * F).astype(np.float32)
+    n = N if idx is None else idx.size
+    out = np.empty(n, dtype=np.float32)
+    for s in _chunks(n):
+        blk = B[s:s + CHUNK] if idx is None else B[idx[s:s + CHUNK]]
+        X = blk.reshape(-1, p).astype(np.float32) @ F32
+        out[s:s + CHUNK] = np.einsum("ij,ij->i", X, X).reshape(-1, r).sum(axis=1)
+    return out
+
+
+def _exact_max(B: Array, c: float, F: Array, idx: Index, s32: NDArray[np.float32]) -> float:
+    """The largest sensitivity over ``idx`` in float64 (``s32``: their float32 values)."""
+    near = idx[s32 >= float(s32.max()) * (1.0 - F32_MARGIN)]
+    X = (c * B[near]).reshape(-1, B.shape[2]) @ F
+    return float(np.einsum("ij,ij->i", X, X).reshape(near.size, -1).sum(axis=1).max())
+
+
+def screen_threshold(smax: float, p: int) -> float:
+    """H(eps) of the screening (module docstring), ``eps = smax - p``; 0 when ``smax <= p``."""
+    eps = max(float(smax) - p, 0.0)
+    return float(p * (1.0 + eps / 2.0 - np.sqrt(eps * (4.0 + eps - 4.0 / p)) / 2.0))
+
+
+def _state(B: Array, c: float, T: Index, wT: Array, crit: Criterion, scales: Array,
+           prior_k: Array | None) -> tuple[Array, float, float] | None:
+    """(sensitivity factor, criterion value, prior's term) at the weights wT on T."""
+    BT = c * B[T]
+    Li = chol_inv(information(BT, wT, prior_k))
+    if Li is None:
+        return None
+    M = information(BT, wT, prior_k)
+    t0 = 0.0
+    if prior_k is not None:
+        t0 = float(crit.sensitivity(prior_block(prior_k)[None], Li, scales)[0])
+    return crit._sensitivity_factor(Li, scales), crit.value(M, scales), t0
+
+
+# long: the outer column-generation loop (relax on T, pass, screen, add violators) reads as one
+def relax_large(B: Array, c: float, crit: Criterion, scales: Array, tol: float, max_iter: int,
+                T: Index, wT: Array, prior_k: Array | None = None) -> LargeRelax:
+    """The relaxation over all N candidates of B (caller's units, normalised by ``c``).
+
+    ``T``, ``wT``: the first working set and its weights (a subsample's relaxation, solved
+    to ``tol`` on T). Rounds: one pass over the kept candidates; stop when the KW gap over
+    them is at most ``tol``; else screen (D without a prior), add the :data:`ADD` most
+    violating candidates to the support of wT, and relax again on T from wT.
+    """
+    N, r, p = B.shape
+    screen = crit.name == "D" and prior_k is None
+    alive = np.arange(N)
+    iters, dropped, rnd = 0, 0, 0
+    inner = max(1e-3, 0.5 * tol)
+    converged = True
+    sens = np.full(N, -np.inf, dtype=np.float32)
+    gap = np.inf
+    for rnd in range(1, MAX_OUTER + 1):
+        st = _state(B, c, T, wT, crit, scales, prior_k)
+        if st is None:
+            converged = False
+            break
+        F, val, t0 = st
+        s = sensitivities(B, c, F, alive)
+        smax = _exact_max(B, c, F, alive, s) + t0
+        gap = crit.kw_gap(val, smax, p)
+        sens[:] = -np.inf
+        sens[alive] = s
+        if gap <= tol or iters >= max_iter:
+            converged = gap <= 10 * max(tol, 1e-12)
+            break
+        if screen:
+            keep = s >= screen_threshold(smax, p) * (1.0 - F32_MARGIN)
+            keep[np.searchsorted(alive, T)] = True    # T's columns stay (alive holds T)
+            dropped += int(alive.size - keep.sum())
+            alive, s = alive[keep], s[keep]
+        ref = kw_threshold(crit, val, p) - t0
+        viol = np.flatnonzero(s > ref * (1.0 + tol))
+        viol = alive[viol[np.argsort(-s[viol])][:ADD]]
+        viol = np.setdiff1d(viol, T)
+        on = wT > SUPPORT_REL * wT.max()
+        if viol.size == 0:
+            if inner <= 0.5 * tol:
+                converged = False
+                break
+            inner = 0.5 * tol                 # nothing new: the same columns, solved finer
+        else:
+            inner = max(0.5 * tol, min(inner, 0.01 * gap))
+        T_new = np.concatenate([T[on], viol])
+        w_new = np.concatenate([wT[on], np.zeros(viol.size)])
+        order = np.argsort(T_new)
+        T, w0 = T_new[order], w_new[order]
+        rel = relax(c * B[T], crit, scales, tol=inner, max_iter=max(max_iter - iters, 1),
+                    w0=w0, prior=prior_k)
+        iters += rel.iterations
+        wT = rel.weights
+    w = np.zeros(N)
+    w[T] = wT
+    out = RelaxOutcome(w, float(val), float(smax), float(gap), iters, bool(converged))
+    return LargeRelax(out, sens, dropped, rnd)
+
+
+def figures_large(B: Array, c: float, w: Array, crit: Criterion, scales: Array,
+                  prior_k: Array | None = None) -> tuple[float, float]:
+    """:func:`.certificate.figures` of weights w over all N candidates, in chunked passes."""
+    T = np.flatnonzero(w > 0)
+    st = _state(B, c, T, w[T], crit, scales, prior_k)
+    if st is None:
+        M = information(c * B[T], w[T], prior_k)
+        return crit.value(M, scales), np.inf
+    F, val, t0 = st
+    s = sensitivities(B, c, F)
+    return val, _exact_max(B, c, F, np.arange(B.shape[0]), s) + t0
