@@ -33,6 +33,7 @@ from ._validation import Array as _ArrayC, Int as _IntC, NoneOr as _NoneOr, Str 
 from . import criteria as C
 from ._interrupt import stop_on_ctrl_c
 from .limits import check_limit
+from ._select_blocks import check_blocks, unscaled
 from ._threads import with_single_blas_thread
 from ._validation import check_array, check_choice, check_int, readonly
 from .candidates import (CandidateSettings, EngineOutcome, box_poses, design_in_box,
@@ -143,27 +144,6 @@ class SelectResult:
 
 
 # -- validation --------------------------------------------------------------------------------
-def _check_blocks(blocks: Any, where: str) -> Array:
-    if isinstance(blocks, (list, tuple)):
-        try:
-            arrs = [np.atleast_2d(np.asarray(b, dtype=float)) for b in blocks]
-        except (TypeError, ValueError):
-            raise InvalidInputError(f"The 'blocks' parameter of {where} must be an (N, r, p) array "
-                                    f"or a list of (r, p) arrays of numbers.") from None
-        if not arrs or len({a.shape for a in arrs}) != 1:
-            raise InvalidInputError(f"The 'blocks' parameter of {where} must be a non-empty list of "
-                                    f"(r, p) arrays of one shape.")
-        blocks = np.stack(arrs)
-    arr = check_array(blocks, "blocks", where)  # rejects complex values (never cut to the real part)
-    if arr.ndim == 2:
-        arr = arr[:, None, :]
-    if arr.ndim != 3 or min(arr.shape) == 0:
-        raise InvalidInputError(f"The 'blocks' parameter of {where} must be an (N, r, p) array; "
-                                f"got shape {arr.shape}.")
-    _check_overflow(arr, "The 'blocks' parameter", where)
-    return arr
-
-
 def _check_overflow(B: Array, what: str, where: str) -> None:
     """One line when the information matrix of ``B`` would overflow (blocks scaled by 1e200
     used to end in "rank 0"): the test of :func:`optdesign.evaluation.finite_blocks`."""
@@ -342,13 +322,16 @@ def select(blocks: Array | Sequence[Array], k: int, criterion: str = "D",
     """
     t0 = time.perf_counter()
     where = "select"
-    B = _check_blocks(blocks, where)
+    B, e = check_blocks(blocks, where)
     N, r, p = B.shape
     k, crit, sc, meth, seed = _check_common(k, criterion, scales, method, seed, p, where)
     st = CandidateSettings.from_options(settings, where, allowed=_BLOCK_SETTINGS, word="parameter")
-    M0, idx = _check_prior(prior_information, fixed, B, where)
+    M0, idx = _check_prior(None if prior_information is None else
+                           np.ldexp(check_array(prior_information, "prior_information", where), -2 * e),
+                           fixed, B, where)
     out = design_on_blocks(B, k, crit, sc, st, np.random.default_rng(seed), _engine_method(meth),
                            prior=M0, exclude=idx, where=where)
+    out = unscaled(out, e, crit, p, where)
     if idx is not None:
         out.info["fixed"] = idx
     return _wrap(out, crit, meth, t0)

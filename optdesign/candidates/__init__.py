@@ -14,12 +14,14 @@ Modules, in pipeline order:
 * :mod:`.rounding` -- efficient rounding of weights to k distinct candidates;
 * :mod:`.exchange` and :mod:`.swap_kernels` -- greedy build-up and Fedorov exchange;
 * :mod:`.box` -- the continuous box: sensitivity search, box certificate, polish;
-* :mod:`.pipeline` -- :func:`design_on_blocks` and :func:`design_in_box`.
+* :mod:`.large` -- chunked passes and screening for very many candidates;
+* :mod:`.pipeline` and :mod:`.pipeline_box` -- :func:`design_on_blocks` and :func:`design_in_box`.
 """
 
 from __future__ import annotations
 
-from .pipeline import ENGINE_METHODS, EngineOutcome, design_in_box, design_on_blocks
+from .pipeline import ENGINE_METHODS, EngineOutcome, design_on_blocks
+from .pipeline_box import design_in_box
 from .poses import (KINDS, Candidates, apply_feasible, box_poses, grid_poses, make_candidates,
                     random_box_poses, vertex_poses)
 from .scaling import Scale, normalise

@@ -1,8 +1,8 @@
-"""The candidate-design pipeline: relax -> certify -> round -> exchange (-> box search, polish).
+"""The candidate-design pipeline: relax -> certify -> round -> exchange.
 
-:func:`design_on_blocks` chooses k of N candidate blocks; :func:`design_in_box` does the same
-over candidate poses of a box given a batched Jacobian, certifying the bound over the whole
-box and polishing the poses. Both take checked inputs and a :class:`CandidateSettings`, and
+:func:`design_on_blocks` chooses k of N candidate blocks; :func:`.pipeline_box.design_in_box`
+does the same over candidate poses of a box given a batched Jacobian, certifying the bound
+over the whole box and polishing the poses. Both take checked inputs and a :class:`CandidateSettings`, and
 return an :class:`EngineOutcome` in the caller's units; the public facades
 (:func:`optdesign.select`, :func:`optdesign.select_continuous`, the ``exchange`` and
 ``relax`` methods) only validate, call one of them and wrap the outcome.
@@ -15,10 +15,18 @@ over the relaxation's heavy support and the most sensitive candidates (a few hun
 best swaps come from there), random starts drawn partly by the weights, and the best two
 results are exchanged again over the whole pool, so the design returned is a local optimum
 over every candidate. The certificate is always computed over all candidates.
+
+Above :data:`.large.LARGE_N` candidates, :func:`design_large` gives the same result in
+chunks, with the relaxation screened (:mod:`.large`): the blocks are never copied whole,
+a random subsample is designed by the ordinary pipeline first, the relaxation over all
+candidates starts from the subsample's, and the exchange runs over the relaxation's support,
+the ``pool_size`` most sensitive candidates and the subsample's design (also refined over
+that pool as one more start): the design returned is never worse than the subsample's.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -29,18 +37,16 @@ from .. import criteria as C
 from .._threads import with_single_blas_thread
 from ..criteria import Bounds, Criterion
 from ..errors import InvalidInputError, NotIdentifiableError
-from .box import certify_box, polish_in_box
-from .certificate import bounds_for, figures
-from .feasible_box import certify_feasible
 from . import large as _large
+from .certificate import bounds_for, figures
 from .exchange import ExchangeOutcome, exchange, refine
+from .large import LargeRelax, figures_large, fingerprint, information_sum, relax_large
 from .relax import RelaxOutcome, chol_inv, information, kw_threshold, relax, relax_cvxpy
-from .poses import Feasible
 from .rounding import round_start
-from .scaling import normalise
+from .scaling import Scale, normalise
 from .settings import CandidateSettings
 
-__all__ = ["EngineOutcome", "design_on_blocks", "design_in_box", "ENGINE_METHODS"]
+__all__ = ["EngineOutcome", "design_on_blocks", "design_large", "ENGINE_METHODS"]
 
 Array = NDArray[np.float64]
 Index = NDArray[np.int64]
@@ -159,12 +165,13 @@ def _start_pool(w: Array, sens: Callable[[], Array], p: int, full: Index) -> Ind
 def _exact(Bn: Array, w: Array, k: int, crit: Criterion, scales: Array, method: str,
            rng: np.random.Generator, st: CandidateSettings, where: str,
            prior: Array | None, prior_k: Array | None, exclude: Index | None,
-           staged: bool = False, sens_all: Array | None = None) -> tuple[ExchangeOutcome, Index]:
+           staged: bool = False, sens_all: Array | None = None,
+           refined: int = REFINED) -> tuple[ExchangeOutcome, Index]:
     """The exact design of k distinct candidates for ``method``; returns (outcome, pool).
 
     ``staged`` (relax only): the starts run over a smaller pool (:func:`_start_pool`) and
-    the best few results are exchanged again over the whole pool. ``sens_all``: the
-    sensitivities at w, when the caller has them.
+    the best ``refined`` distinct results are exchanged again over the whole pool.
+    ``sens_all``: the sensitivities at w, when the caller has them.
     """
     cache: list[Array] = [] if sens_all is None else [np.asarray(sens_all, dtype=float)]
 
@@ -194,10 +201,10 @@ def _exact(Bn: Array, w: Array, k: int, crit: Criterion, scales: Array, method: 
                    plain=small.size == pool.size, draw=draw, **dict(kw, pool=small))
     if small.size == pool.size:
         return out, pool
-    fin = refine(Bn, list(out.designs[:REFINED]), crit, scales, **kw)
+    fin = refine(Bn, list(out.designs[:refined]), crit, scales, **kw)
     return ExchangeOutcome(fin.indices, fin.value, out.swaps + fin.swaps,
                            out.hit_limit or fin.hit_limit, out.start_values,
-                           fin.designs + tuple(out.designs[REFINED:])), pool
+                           fin.designs + tuple(out.designs[refined:])), pool
 
 
 #: Relaxations of recent candidate sets (:func:`_relaxed`), most recent last.
@@ -275,13 +282,11 @@ def design_on_blocks(B: Array, k: int, crit: Criterion, scales: Array, settings:
     ``prior`` (p, p) is the information already known (caller's units), added to every
     design's; ``exclude`` lists candidates that may not be chosen (e.g. already measured).
     Above :data:`.large.LARGE_N` candidates (numpy relaxation) the chunked pipeline of
-    :mod:`.pipeline_large` runs instead: the blocks are never copied whole, the relaxation is
+    :func:`design_large` runs instead: the blocks are never copied whole, the relaxation is
     screened, and the design is never worse than the same pipeline's on a subsample.
     """
     N, r, p = B.shape
     if N > _large.LARGE_N and settings.relax_solver == "numpy":
-        from .pipeline_large import design_large
-
         return design_large(B, k, crit, scales, settings, rng, method, prior, exclude, where)
     check_count(N, k, where, exclude)
     Bn, scale = normalise(B)
@@ -298,154 +303,121 @@ def design_on_blocks(B: Array, k: int, crit: Criterion, scales: Array, settings:
                          out, pool, info=_info(N, rel, out, pool, fig, p, k))
 
 
-#: Support points lighter than this fraction of the heaviest are not moved (barrier residue).
-MOVE_REL = 1e-3
-#: Moved support points closer than this (rad or m, every joint) are merged, weights summed.
-MERGE_TOL = 1e-3
-#: L-BFGS-B iterations of one move of the support (the next round moves it further).
-MOVE_ITER = 60
+# -- many candidates (above large.LARGE_N) ---------------------------------------------------
+#: Relaxations of recent large candidate sets, most recent last (keyed by a fingerprint).
+_LARGE: dict[tuple[Any, ...], tuple[LargeRelax, dict[Criterion, tuple[float, float]], Array]] = {}
+_LARGE_SIZE = 2
+#: Exchange starts on many candidates, times the setting's; and how many of the subsample's
+#: distinct exchange optima are refined over the pool.
+LARGE_STARTS, SUB_REFINED = 2, 2
+#: Distinct start results refined over the whole pool (the ordinary pipeline refines 2): the
+#: refined optimum depends on the start more than on the start's own value.
+LARGE_REFINED = 6
 
 
-def _move_support(jacn: Callable[[Array], Array], lo: Array, hi: Array, q_c: Array, w: Array,
-                  crit: Criterion, scales: Array, prior_k: Array | None,
-                  periodic: Array | None, feasible: Feasible | None
-                  ) -> tuple[Array, Array, Array]:
-    """The support points of w moved together, weights fixed (local ascent of the criterion).
-
-    Returns (support indices that moved, their new poses, their weights), near-duplicate new
-    poses merged. Moving the support is what makes the relaxation converge over the box: a
-    fixed candidate set, even a fine one, leaves every support point a little off its local
-    maximum of the sensitivity.
-    """
-    sup = np.flatnonzero(w > MOVE_REL * w.max())
-    q_new = polish_in_box(jacn, lo, hi, q_c[sup], crit, scales, maxiter=MOVE_ITER, prior=prior_k,
-                          weights=w[sup], periodic=periodic, gtol=1e-9)
-    moved = np.max(np.abs(q_new - q_c[sup]), axis=1) > 1e-9
-    if feasible is not None and moved.any():
-        moved[moved] = np.asarray(feasible(q_new[moved]), dtype=bool)
-    sup, q_new, w_new = sup[moved], q_new[moved], w[sup][moved]
-    # Points moving to the same local maximum become one (fewer, heavier columns keep the
-    # relaxation's active set small).
-    keep = np.ones(sup.size, dtype=bool)
-    for i in range(sup.size):
-        if keep[i]:
-            near = np.flatnonzero(keep & (np.max(np.abs(q_new - q_new[i]), axis=1) < MERGE_TOL))
-            near = near[near != i]
-            w_new[i] += w_new[near].sum()
-            keep[near] = False
-    return sup, q_new[keep], w_new[keep]
+def _subsample(N: int) -> Index:
+    """A fixed random subsample (the same for the same N: the relaxation does not depend on
+    the seed, so a sweep over k shares it)."""
+    return np.sort(np.random.default_rng(0).choice(N, size=_large.SUBSAMPLE, replace=False))
 
 
-def _box_rounds(jacn: Callable[[Array], Array], lo: Array, hi: Array, q_c: Array, Bn: Array,
-                crit: Criterion, scales: Array, st: CandidateSettings, prior_k: Array | None,
-                feasible: Feasible | None = None, periodic: Array | None = None
-                ) -> tuple[RelaxOutcome, float, float, Array, Array, int, int]:
-    """Relax; until the KW gap over the box is ``st.kw_gap``: move the support, add box maxima.
-
-    Each round moves the support points (their weights go with them to the moved copies, a
-    warm start of the next relaxation) and adds every local box maximum of the sensitivity
-    that beats the candidates. With a ``feasible`` filter only feasible poses join.
-    """
-    p = Bn.shape[2]
-    w0 = None
-    added = rounds_done = 0
-    tol = st.tol
-    for rnd in range(st.box_rounds + 1):
-        rel = _relax(Bn, crit, scales, st, w0, prior_k, tol)   # cvxpy ignores the warm start
-        val, smax, q_loc, s_loc, t0 = certify_feasible(jacn, lo, hi, q_c, Bn, rel.weights, crit,
-                                                       scales, st.box_starts, prior_k, feasible,
-                                                       periodic)
-        rounds_done = rnd
-        gap = crit.kw_gap(val, smax, p)
-        if gap <= st.kw_gap or rnd == st.box_rounds:
-            break
-        # The next relaxation only needs to follow the box gap: a candidate gap far below it
-        # buys nothing in the bound (every tolerance gives a valid one).
-        tol = max(st.tol, min(0.01 * gap, 0.01 * st.kw_gap))
-        # Compare sensitivities without the prior's term t0 (the same for every pose): the
-        # best candidate's and the KW threshold (p for D, the value for a linear criterion).
-        ref = kw_threshold(crit, val, p)
-        better = s_loc > max(rel.sens_max - t0, ref - t0) * (1 + st.tol)
-        if feasible is not None and better.any():
-            better &= np.asarray(feasible(q_loc), dtype=bool)
-        w = rel.weights.copy()
-        sup, q_mv, w_mv = _move_support(jacn, lo, hi, q_c, w, crit, scales, prior_k, periodic,
-                                        feasible)
-        q_new = np.concatenate([q_mv, q_loc[better]])
-        if q_new.shape[0] == 0:
-            break
-        w_new = np.concatenate([w_mv, np.zeros(int(better.sum()))])
-        w[sup] = 0.0
-        q_c = np.concatenate([q_c, q_new])
-        Bn = np.concatenate([Bn, jacn(q_new)])
-        w0 = np.concatenate([w, w_new])
-        added += int(q_new.shape[0])
-    return rel, val, smax, q_c, Bn, rounds_done, added
+def _sub_design(B: Array, S0: Index, k: int, crit: Criterion, scales: Array,
+                st: CandidateSettings, rng: np.random.Generator, method: str,
+                prior: Array | None, exclude: Index | None, where: str) -> Any:
+    """The ordinary pipeline's design on the subsample (None when it cannot design there)."""
+    ex = None
+    if exclude is not None:
+        ex = np.flatnonzero(np.isin(S0, exclude))
+        ex = ex if ex.size else None
+    try:
+        return design_on_blocks(B[S0], k, crit, scales, st, rng, method, prior=prior, exclude=ex,
+                                where=where)
+    except (InvalidInputError, NotIdentifiableError):
+        return None
 
 
-@with_single_blas_thread
-def design_in_box(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: Array, B: Array,
-                  k: int, crit: Criterion, scales: Array, settings: CandidateSettings,
-                  rng: np.random.Generator, method: str = "relax", *,
-                  prior: Array | None = None, feasible: Feasible | None = None,
-                  periodic: Array | None = None,
-                  where: str = "select_continuous") -> EngineOutcome:
-    """Choose k poses in the box [lo, hi] from candidate poses q_c (N, n), ``B = jac(q_c)``.
-
-    ``jac`` is batched (m, n) -> (m, r, p); with a ``derivatives`` attribute (``q -> (B,
-    dB)``, dB (m, n, r, p)) the local searches use those exact derivatives instead of central
-    differences. The bound is certified over the box to the
-    accuracy of the local search of the sensitivity; with ``settings.polish`` the best few
-    distinct exchange optima are polished together in the box. ``feasible`` (optional,
-    ``q -> bool (m,)``): the candidates are taken as feasible already; box maxima and
-    polished plans are kept only when it accepts them. ``periodic`` (optional, (n,) bool)
-    marks joints spanning a full turn in which the blocks are 2 pi-periodic: the local
-    searches do not stop at their limits.
-    """
-    p = B.shape[2]
-    check_count(B.shape[0], k, where)
-    Bn, scale = normalise(B)
-    prior_n = scale.information(prior)
-    check_identifiable(Bn, k, where, prior_n)
-    prior_k = None if prior_n is None else prior_n / k
-
-    def jacn(q: Array) -> Array:
-        return scale.blocks(jac(q))
-
-    exact = getattr(jac, "derivatives", None)
-    if exact is not None:        # the exact derivatives, in the same units (box.fd_blocks)
-        jacn.derivatives = lambda q: tuple(scale.blocks(a) for a in exact(q))  # type: ignore[attr-defined]
-
-    rel, val, smax, q_c, Bn, rounds_done, added = _box_rounds(jacn, lo, hi, q_c, Bn, crit,
-                                                              scales, settings, prior_k, feasible,
-                                                              periodic)
-    fig = {crit: (val, smax)}
+def _relaxed_large(B: Array, scale: Scale, crit: Criterion, scales: Array,
+                   st: CandidateSettings, S0: Index, w0: Array, prior_k: Array | None
+                   ) -> tuple[LargeRelax, dict[Criterion, tuple[float, float]], Array]:
+    """The relaxation over all candidates and the figures of every reported criterion (kept
+    per fingerprint of the blocks without a prior, like :func:`.pipeline._relaxed`)."""
+    key = None
+    if prior_k is None:
+        key = (fingerprint(B), B.shape, crit, np.asarray(scales, dtype=float).tobytes(),
+               st.tol, st.max_iter, scale.c)
+        hit = _LARGE.pop(key, None)
+        if hit is not None:
+            _LARGE[key] = hit
+            return hit
+    lr = relax_large(B, scale.c, crit, scales, st.tol, st.max_iter, S0, w0, prior_k)
+    lr.relax.weights.setflags(write=False)
+    fig = {crit: (lr.relax.value, lr.relax.sens_max)}
     for other in REPORTED:
         if other is not crit:
-            v_o, s_o, _, _, _ = certify_feasible(jacn, lo, hi, q_c, Bn, rel.weights, other,
-                                                 scales, settings.box_starts, prior_k, feasible,
-                                                 periodic)
-            fig[other] = (v_o, s_o)
+            fig[other] = figures_large(B, scale.c, lr.relax.weights, other, scales, prior_k)
+    out = (lr, fig, np.asarray(lr.sens, dtype=float))
+    if key is not None:
+        _LARGE[key] = out
+        while len(_LARGE) > _LARGE_SIZE:
+            _LARGE.pop(next(iter(_LARGE)))
+    return out
+
+
+def _large_pool(w: Array, sens: Array, size: int, extra: Index | None, exclude: Index | None) -> Index:
+    """The relaxation's support, the ``size`` most sensitive candidates and ``extra``."""
+    top = np.argpartition(-sens, size)[:size] if sens.size > size else np.arange(sens.size)
+    pool = np.union1d(np.flatnonzero(w > 0), top)
+    if extra is not None:
+        pool = np.union1d(pool, extra)
+    return pool if exclude is None else np.setdiff1d(pool, exclude)
+
+
+# long: the large-N pipeline in order (scale, subsample, relax, pool, exchange, pick, wrap)
+def design_large(B: Array, k: int, crit: Criterion, scales: Array, st: CandidateSettings,
+                 rng: np.random.Generator, method: str, prior: Array | None,
+                 exclude: Index | None, where: str) -> Any:
+    """:func:`.pipeline.design_on_blocks` for large N (module docstring); an EngineOutcome."""
+    N, r, p = B.shape
+    check_count(N, k, where, exclude)
+    M_all = information_sum(B)
+    tr = float(np.trace(M_all)) / N
+    scale = Scale(float(np.sqrt(p / tr)) if tr > 0 else 1.0, p)
+    prior_n = scale.information(prior)
+    check_identifiable(B[:1], k, where, prior_n, mean_info=M_all * (scale.c ** 2 / N))
+    prior_k = None if prior_n is None else prior_n / k
+    S0 = _subsample(N)
+    sub = _sub_design(B, S0, k, crit, scales, st, rng, method, prior, exclude, where)
+    w0 = sub.relax.weights if sub is not None else np.full(S0.size, 1.0 / S0.size)
+    lr, fig, sens = _relaxed_large(B, scale, crit, scales, st, S0, np.array(w0), prior_k)
+    rel = lr.relax
     bounds = scale.bounds(bounds_for(fig, p, k), "relaxation")
-    out, pool = _exact(Bn, rel.weights, k, crit, scales, method, rng, settings, where, prior_n,
-                       prior_k, None)
-    poses = q_c[out.indices]
-    value = _value(jac(poses), crit, scales, prior)
-    if settings.polish:
-        # Polish the best few distinct exchange optima: the best discrete design need not
-        # lead to the best continuous one.
-        for d in out.designs[:settings.polish_designs]:
-            cand_q = polish_in_box(jac, lo, hi, q_c[d], crit, scales, prior=prior,
-                                   periodic=periodic)
-            if feasible is not None and not np.all(feasible(cand_q)):
-                continue
-            v = _value(jac(cand_q), crit, scales, prior)
+    sub_idx = None if sub is None else S0[sub.indices]
+    pool = _large_pool(rel.weights, sens, st.pool_size, sub_idx, exclude)
+    Bp = scale.blocks(B[pool])
+    # Twice the starts: they run over the start pool (a few hundred candidates), cheap next
+    # to the relaxation, and more candidates mean more local optima to choose from.
+    st_x = dataclasses.replace(st, starts=LARGE_STARTS * st.starts)
+    out, pool_p = _exact(Bp, rel.weights[pool], k, crit, scales, method, rng, st_x, where, prior_n,
+                         prior_k, None, staged=True, sens_all=sens[pool],
+                         refined=LARGE_REFINED)
+    best = pool[out.indices]
+    value = _value(B[best], crit, scales, prior)
+    swaps, hit = out.swaps, out.hit_limit
+    if sub_idx is not None:
+        # The subsample's design, exchanged over the pool: the design returned is never
+        # worse than the ordinary pipeline's on the subsample.
+        subs = [np.searchsorted(pool, S0[d]) for d in sub.exact.designs[:SUB_REFINED]]
+        fin = refine(Bp, subs, crit, scales, pool=pool_p,
+                     max_swaps=st.max_swaps, prior=prior_n)
+        swaps, hit = swaps + fin.swaps, hit or fin.hit_limit
+        for cand in (pool[fin.indices], sub_idx):
+            v = _value(B[cand], crit, scales, prior)
             if crit.is_better(v, value, rel=0.0):
-                poses, value = cand_q, v
-    hit = out.hit_limit or (not rel.converged and rel.iterations >= settings.max_iter)
-    info = _info(q_c.shape[0], rel, out, pool, fig, p, k)
-    info.update(box_rounds=rounds_done, box_added=added, polished=bool(settings.polish),
-                relax_gap_box=float(crit.kw_gap(val, smax, p)),
-                kw_gap=float(crit.kw_gap(val, smax, p)), kw_gap_target=settings.kw_gap)
-    return EngineOutcome(out.indices, value, bounds, crit.efficiency(value, bounds, p), hit, rel,
-                         out, pool, poses=poses, candidates=q_c, info=info)
+                best, value = np.sort(cand), v
+    out = ExchangeOutcome(np.sort(best), out.value, swaps, hit, out.start_values, out.designs)
+    hit = hit or (not rel.converged and rel.iterations >= st.max_iter)
+    info = _info(N, rel, out, pool, fig, p, k)
+    info.update(screened=lr.dropped, relax_rounds=lr.rounds, subsample=S0,
+                subsample_value=None if sub is None else float(sub.value))
+    return EngineOutcome(np.sort(best), value, bounds, crit.efficiency(value, bounds, p), hit, rel,
+                         out, pool, info=info)

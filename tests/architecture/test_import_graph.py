@@ -30,7 +30,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("patterns", ("patterns",)),
     ("solvers", ("solvers",)),
     ("io", ("io",)),
-    ("facades", ("", "_design", "_augment", "_fewest", "_select", "_evaluate", "_certified_bounds", "simulate",
+    ("facades", ("", "_design", "_augment", "_fewest", "_select", "_select_blocks", "_evaluate", "_certified_bounds", "simulate",
                  "_plot_numbers", "_plot_scene",
                  "plot", "ordering", "target")),
     ("entry points", ("cli", "bench", "__main__")),

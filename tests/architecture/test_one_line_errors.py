@@ -142,10 +142,15 @@ def test_select_continuous_jac_fn_changing_shape() -> None:
 
 
 def test_select_blocks_scaled_by_1e200() -> None:
+    # Rescaled inside (a common factor does not change the design): the same choice, and
+    # the value of the scaled information, log det(1e400 M) = log det M + p log(1e400).
     B = np.random.default_rng(0).standard_normal((50, 1, 4))
-    select(B, 6)  # the same blocks, unscaled, are fine
-    msg = api_one_line(select, B * 1e200, 6)
-    assert "rank 0" not in msg and "overflow" in msg
+    a, b = select(B, 6, seed=0), select(B * 1e200, 6, seed=0)
+    assert np.array_equal(a.indices, b.indices)
+    assert b.value == pytest.approx(a.value + 4 * 400 * np.log(10.0), rel=1e-12)
+    # The A-value 1e-400 times that of B is below the smallest float: one line that says so.
+    msg = api_one_line(select, B * 1e200, 6, "A")
+    assert "rank 0" not in msg and "A-value" in msg
 
 
 # -- messages that said the wrong thing ------------------------------------------------------------

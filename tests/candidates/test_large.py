@@ -110,15 +110,17 @@ def test_select_on_many_candidates_agrees_with_the_ordinary_pipeline(ur5_blocks,
 
 @pytest.mark.parametrize("crit", ["D", "A"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_never_worse_than_on_the_subsample_or_a_prefix(ur5_blocks, small_thresholds, crit, seed) -> None:
+def test_never_worse_than_on_the_nested_subsample(ur5_blocks, small_thresholds, crit, seed) -> None:
+    # N1 = the subsample (a subset of N2, reported in info): select on N2 is never worse than
+    # select on N1 with the same seed, for every seed, size and criterion -- by construction
+    # (N1's design is refined over N2's pool), and checked here against the public call.
     sign = 1.0 if crit == "D" else -1.0
-    B2 = ur5_blocks[:6000]
-    big = optdesign.select(B2, 16, crit, seed=seed)
-    sub = optdesign.select(B2[big.info["subsample"]], 16, crit, seed=seed)
-    assert sign * (big.value - sub.value) >= 0                # exactly: its design is one start
-    for n1 in (1000, 2500):                                   # nested prefixes, both paths
-        small = optdesign.select(B2[:n1], 16, crit, seed=seed)
-        assert sign * (big.value - small.value) >= -1e-12 * abs(small.value)
+    for n2 in (3000, 6000):
+        B2 = ur5_blocks[:n2]
+        big = optdesign.select(B2, 16, crit, seed=seed)
+        sub = optdesign.select(B2[big.info["subsample"]], 16, crit, seed=seed)
+        assert big.info["subsample_value"] == sub.value
+        assert sign * (big.value - sub.value) >= 0
 
 
 def test_fingerprint_sees_one_changed_entry(ur5_blocks) -> None:

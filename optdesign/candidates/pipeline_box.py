@@ -1,0 +1,183 @@
+"""The candidate pipeline over a continuous box: :func:`design_in_box`.
+
+The same stages as :func:`.pipeline.design_on_blocks` (relax, certify, round, exchange) on
+candidate poses of a box given a batched Jacobian, plus box rounds that move the support and
+add local maxima of the sensitivity, a certificate over the whole box and a local polish.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._threads import with_single_blas_thread
+from ..criteria import Criterion
+from .box import polish_in_box
+from .certificate import bounds_for
+from .feasible_box import certify_feasible
+from .pipeline import (REPORTED, EngineOutcome, _exact, _info, _relax, _value, check_count,
+                       check_identifiable)
+from .poses import Feasible
+from .relax import RelaxOutcome, kw_threshold
+from .scaling import normalise
+from .settings import CandidateSettings
+
+__all__ = ["design_in_box"]
+
+Array = NDArray[np.float64]
+Index = NDArray[np.int64]
+
+
+#: Support points lighter than this fraction of the heaviest are not moved (barrier residue).
+MOVE_REL = 1e-3
+#: Moved support points closer than this (rad or m, every joint) are merged, weights summed.
+MERGE_TOL = 1e-3
+#: L-BFGS-B iterations of one move of the support (the next round moves it further).
+MOVE_ITER = 60
+
+
+def _move_support(jacn: Callable[[Array], Array], lo: Array, hi: Array, q_c: Array, w: Array,
+                  crit: Criterion, scales: Array, prior_k: Array | None,
+                  periodic: Array | None, feasible: Feasible | None
+                  ) -> tuple[Array, Array, Array]:
+    """The support points of w moved together, weights fixed (local ascent of the criterion).
+
+    Returns (support indices that moved, their new poses, their weights), near-duplicate new
+    poses merged. Moving the support is what makes the relaxation converge over the box: a
+    fixed candidate set, even a fine one, leaves every support point a little off its local
+    maximum of the sensitivity.
+    """
+    sup = np.flatnonzero(w > MOVE_REL * w.max())
+    q_new = polish_in_box(jacn, lo, hi, q_c[sup], crit, scales, maxiter=MOVE_ITER, prior=prior_k,
+                          weights=w[sup], periodic=periodic, gtol=1e-9)
+    moved = np.max(np.abs(q_new - q_c[sup]), axis=1) > 1e-9
+    if feasible is not None and moved.any():
+        moved[moved] = np.asarray(feasible(q_new[moved]), dtype=bool)
+    sup, q_new, w_new = sup[moved], q_new[moved], w[sup][moved]
+    # Points moving to the same local maximum become one (fewer, heavier columns keep the
+    # relaxation's active set small).
+    keep = np.ones(sup.size, dtype=bool)
+    for i in range(sup.size):
+        if keep[i]:
+            near = np.flatnonzero(keep & (np.max(np.abs(q_new - q_new[i]), axis=1) < MERGE_TOL))
+            near = near[near != i]
+            w_new[i] += w_new[near].sum()
+            keep[near] = False
+    return sup, q_new[keep], w_new[keep]
+
+
+def _box_rounds(jacn: Callable[[Array], Array], lo: Array, hi: Array, q_c: Array, Bn: Array,
+                crit: Criterion, scales: Array, st: CandidateSettings, prior_k: Array | None,
+                feasible: Feasible | None = None, periodic: Array | None = None
+                ) -> tuple[RelaxOutcome, float, float, Array, Array, int, int]:
+    """Relax; until the KW gap over the box is ``st.kw_gap``: move the support, add box maxima.
+
+    Each round moves the support points (their weights go with them to the moved copies, a
+    warm start of the next relaxation) and adds every local box maximum of the sensitivity
+    that beats the candidates. With a ``feasible`` filter only feasible poses join.
+    """
+    p = Bn.shape[2]
+    w0 = None
+    added = rounds_done = 0
+    tol = st.tol
+    for rnd in range(st.box_rounds + 1):
+        rel = _relax(Bn, crit, scales, st, w0, prior_k, tol)   # cvxpy ignores the warm start
+        val, smax, q_loc, s_loc, t0 = certify_feasible(jacn, lo, hi, q_c, Bn, rel.weights, crit,
+                                                       scales, st.box_starts, prior_k, feasible,
+                                                       periodic)
+        rounds_done = rnd
+        gap = crit.kw_gap(val, smax, p)
+        if gap <= st.kw_gap or rnd == st.box_rounds:
+            break
+        # The next relaxation only needs to follow the box gap: a candidate gap far below it
+        # buys nothing in the bound (every tolerance gives a valid one).
+        tol = max(st.tol, min(0.01 * gap, 0.01 * st.kw_gap))
+        # Compare sensitivities without the prior's term t0 (the same for every pose): the
+        # best candidate's and the KW threshold (p for D, the value for a linear criterion).
+        ref = kw_threshold(crit, val, p)
+        better = s_loc > max(rel.sens_max - t0, ref - t0) * (1 + st.tol)
+        if feasible is not None and better.any():
+            better &= np.asarray(feasible(q_loc), dtype=bool)
+        w = rel.weights.copy()
+        sup, q_mv, w_mv = _move_support(jacn, lo, hi, q_c, w, crit, scales, prior_k, periodic,
+                                        feasible)
+        q_new = np.concatenate([q_mv, q_loc[better]])
+        if q_new.shape[0] == 0:
+            break
+        w_new = np.concatenate([w_mv, np.zeros(int(better.sum()))])
+        w[sup] = 0.0
+        q_c = np.concatenate([q_c, q_new])
+        Bn = np.concatenate([Bn, jacn(q_new)])
+        w0 = np.concatenate([w, w_new])
+        added += int(q_new.shape[0])
+    return rel, val, smax, q_c, Bn, rounds_done, added
+
+
+@with_single_blas_thread
+def design_in_box(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: Array, B: Array,
+                  k: int, crit: Criterion, scales: Array, settings: CandidateSettings,
+                  rng: np.random.Generator, method: str = "relax", *,
+                  prior: Array | None = None, feasible: Feasible | None = None,
+                  periodic: Array | None = None,
+                  where: str = "select_continuous") -> EngineOutcome:
+    """Choose k poses in the box [lo, hi] from candidate poses q_c (N, n), ``B = jac(q_c)``.
+
+    ``jac`` is batched (m, n) -> (m, r, p); with a ``derivatives`` attribute (``q -> (B,
+    dB)``, dB (m, n, r, p)) the local searches use those exact derivatives instead of central
+    differences. The bound is certified over the box to the
+    accuracy of the local search of the sensitivity; with ``settings.polish`` the best few
+    distinct exchange optima are polished together in the box. ``feasible`` (optional,
+    ``q -> bool (m,)``): the candidates are taken as feasible already; box maxima and
+    polished plans are kept only when it accepts them. ``periodic`` (optional, (n,) bool)
+    marks joints spanning a full turn in which the blocks are 2 pi-periodic: the local
+    searches do not stop at their limits.
+    """
+    p = B.shape[2]
+    check_count(B.shape[0], k, where)
+    Bn, scale = normalise(B)
+    prior_n = scale.information(prior)
+    check_identifiable(Bn, k, where, prior_n)
+    prior_k = None if prior_n is None else prior_n / k
+
+    def jacn(q: Array) -> Array:
+        return scale.blocks(jac(q))
+
+    exact = getattr(jac, "derivatives", None)
+    if exact is not None:        # the exact derivatives, in the same units (box.fd_blocks)
+        jacn.derivatives = lambda q: tuple(scale.blocks(a) for a in exact(q))  # type: ignore[attr-defined]
+
+    rel, val, smax, q_c, Bn, rounds_done, added = _box_rounds(jacn, lo, hi, q_c, Bn, crit,
+                                                              scales, settings, prior_k, feasible,
+                                                              periodic)
+    fig = {crit: (val, smax)}
+    for other in REPORTED:
+        if other is not crit:
+            v_o, s_o, _, _, _ = certify_feasible(jacn, lo, hi, q_c, Bn, rel.weights, other,
+                                                 scales, settings.box_starts, prior_k, feasible,
+                                                 periodic)
+            fig[other] = (v_o, s_o)
+    bounds = scale.bounds(bounds_for(fig, p, k), "relaxation")
+    out, pool = _exact(Bn, rel.weights, k, crit, scales, method, rng, settings, where, prior_n,
+                       prior_k, None)
+    poses = q_c[out.indices]
+    value = _value(jac(poses), crit, scales, prior)
+    if settings.polish:
+        # Polish the best few distinct exchange optima: the best discrete design need not
+        # lead to the best continuous one.
+        for d in out.designs[:settings.polish_designs]:
+            cand_q = polish_in_box(jac, lo, hi, q_c[d], crit, scales, prior=prior,
+                                   periodic=periodic)
+            if feasible is not None and not np.all(feasible(cand_q)):
+                continue
+            v = _value(jac(cand_q), crit, scales, prior)
+            if crit.is_better(v, value, rel=0.0):
+                poses, value = cand_q, v
+    hit = out.hit_limit or (not rel.converged and rel.iterations >= settings.max_iter)
+    info = _info(q_c.shape[0], rel, out, pool, fig, p, k)
+    info.update(box_rounds=rounds_done, box_added=added, polished=bool(settings.polish),
+                relax_gap_box=float(crit.kw_gap(val, smax, p)),
+                kw_gap=float(crit.kw_gap(val, smax, p)), kw_gap_target=settings.kw_gap)
+    return EngineOutcome(out.indices, value, bounds, crit.efficiency(value, bounds, p), hit, rel,
+                         out, pool, poses=poses, candidates=q_c, info=info)
