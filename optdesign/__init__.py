@@ -26,7 +26,7 @@ from .motion import Motion
 from .ordering import OrderResult, order_plan
 from .plan import Plan
 from .result import STATUSES, Result
-from ._select import SelectResult, select, select_continuous
+from ._select import SelectResult, base_parameters, select, select_continuous
 from .solvers import available_methods
 
 __version__ = "0.1.0"
@@ -37,6 +37,7 @@ __all__ = [
     "fewest_poses",
     "evaluate",
     "select",
+    "base_parameters",
     "select_continuous",
     "order_plan",
     "OrderResult",

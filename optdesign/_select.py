@@ -28,27 +28,32 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import Callable as _CallableC
+from ._validation import Bool as _Bool, Callable as _CallableC
 from ._validation import Array as _ArrayC, Int as _IntC, NoneOr as _NoneOr, Str as _Str, validate_params
 from . import criteria as C
 from ._interrupt import stop_on_ctrl_c
 from .limits import check_limit
-from ._select_blocks import check_blocks, unscaled
+from ._select_blocks import base_parameters, check_blocks, unscaled
 from ._threads import with_single_blas_thread
 from ._validation import check_array, check_choice, check_int, readonly
 from .candidates import (CandidateSettings, EngineOutcome, box_poses, design_in_box,
                          design_on_blocks)
+from .candidates import apply_feasible
 from .candidates.box import batched_jacobian
 from .errors import InvalidInputError
 from .evaluation import finite_blocks
 from .result import CONVERGED, OPTIMAL, USER_LIMIT, status_for
 
-__all__ = ["SelectResult", "select", "select_continuous", "SELECT_METHODS"]
+__all__ = ["SelectResult", "select", "select_continuous", "SELECT_METHODS", "base_parameters"]
 
 #: ``"exchange"``: Fedorov exchange from greedy and random starts; ``"relax"``: the rounded
 #: relaxation as one more start of the same exchange (the same names as :func:`design`'s
 #: methods); ``"auto"``: an alias of ``"relax"``.
 SELECT_METHODS = ("auto", "relax", "exchange")
+
+#: Default ``max_time`` of :func:`select_continuous`, seconds (a slow Jacobian callable ran
+#: for over 600 s without one).
+DEFAULT_MAX_TIME = 300.0
 
 #: The settings :func:`select` accepts (the box ones belong to :func:`select_continuous`).
 _BLOCK_SETTINGS = ("starts", "relax_solver", "tol", "max_iter", "max_swaps", "pool_size")
@@ -269,12 +274,12 @@ def _engine_method(meth: str) -> str:
 @stop_on_ctrl_c()
 @validate_params({"k": _IntC(1, None), "criterion": _Str(), "method": _Str(),
                   "scales": _NoneOr(_ArrayC(ndim=1)), "seed": _NoneOr(_IntC(0, None)),
-                  "prior_information": _NoneOr(_ArrayC(ndim=2))})
+                  "prior_information": _NoneOr(_ArrayC(ndim=2)), "reduce": _Bool()})
 @with_single_blas_thread
 def select(blocks: Array | Sequence[Array], k: int, criterion: str = "D",
            scales: Array | None = None, method: str = "relax", seed: int | None = None, *,
            prior_information: Array | None = None, fixed: Sequence[int] | None = None,
-           **settings: Any) -> SelectResult:
+           reduce: bool = False, **settings: Any) -> SelectResult:
     """Choose k of N candidate blocks for a D- or A-optimal design, with a certificate.
 
     Parameters
@@ -301,6 +306,11 @@ def select(blocks: Array | Sequence[Array], k: int, criterion: str = "D",
     fixed : sequence of int, optional
         Candidates already chosen: their information joins the prior and they are not
         chosen again.
+    reduce : bool
+        Design on the base parameters of the blocks (:func:`optdesign.base_parameters`: the
+        columns the candidates can identify, by pivoted QR) instead of refusing
+        rank-deficient blocks; ``scales`` and ``prior_information`` are restricted to the
+        same columns, and ``info["base_index"]`` lists them.
     **settings
         ``starts`` (8), ``relax_solver`` ("numpy" or "cvxpy"), ``tol`` (1e-7, the target KW
         gap of the relaxation; the bound is valid for any gap), ``max_iter`` (2000),
@@ -325,6 +335,13 @@ def select(blocks: Array | Sequence[Array], k: int, criterion: str = "D",
     B, e = check_blocks(blocks, where)
     N, r, p = B.shape
     k, crit, sc, meth, seed = _check_common(k, criterion, scales, method, seed, p, where)
+    base = None
+    if reduce:
+        base = base_parameters(B)
+        B, sc, p = B[..., base.index], sc[base.index], base.rank
+        if prior_information is not None:
+            prior_information = check_array(prior_information, "prior_information", where,
+                                            ndim=2)[np.ix_(base.index, base.index)]
     st = CandidateSettings.from_options(settings, where, allowed=_BLOCK_SETTINGS, word="parameter")
     M0, idx = _check_prior(None if prior_information is None else
                            np.ldexp(check_array(prior_information, "prior_information", where), -2 * e),
@@ -332,6 +349,8 @@ def select(blocks: Array | Sequence[Array], k: int, criterion: str = "D",
     out = design_on_blocks(B, k, crit, sc, st, np.random.default_rng(seed), _engine_method(meth),
                            prior=M0, exclude=idx, where=where)
     out = unscaled(out, e, crit, p, where)
+    if base is not None:
+        out.info["base_index"] = base.index
     if idx is not None:
         out.info["fixed"] = idx
     return _wrap(out, crit, meth, t0)
@@ -341,12 +360,15 @@ def select(blocks: Array | Sequence[Array], k: int, criterion: str = "D",
 @validate_params({"jac_fn": _CallableC(), "lower": _ArrayC(ndim=1), "upper": _ArrayC(ndim=1),
                   "k": _IntC(1, None), "criterion": _Str(), "method": _Str(),
                   "scales": _NoneOr(_ArrayC(ndim=1)), "seed": _NoneOr(_IntC(0, None)),
-                  "prior_information": _NoneOr(_ArrayC(ndim=2))})
+                  "prior_information": _NoneOr(_ArrayC(ndim=2)),
+                  "feasible": _NoneOr(_CallableC())})
 @with_single_blas_thread
 def select_continuous(jac_fn: Callable[[Array], Array], lower: Array, upper: Array, k: int,
                       criterion: str = "D", scales: Array | None = None, method: str = "relax",
                       seed: int | None = None, *, candidates: Array | None = None,
-                      prior_information: Array | None = None, max_time: float | None = None,
+                      prior_information: Array | None = None,
+                      max_time: float | None = DEFAULT_MAX_TIME,
+                      feasible: Callable[[Array], Any] | None = None,
                       **settings: Any) -> SelectResult:
     """Choose k poses in a box for a D- or A-optimal design, given only a Jacobian callable.
 
@@ -374,11 +396,15 @@ def select_continuous(jac_fn: Callable[[Array], Array], lower: Array, upper: Arr
         As in :func:`select`.
     candidates : array (m, n), optional
         Extra candidate poses (e.g. a known good plan).
-    max_time : float, optional
-        Seconds after which no new ``jac_fn`` call starts (a slow callable has no other
-        limit). When it runs out after the candidates' blocks are known, the result is the
+    max_time : float or None
+        Seconds after which no new ``jac_fn`` call starts (300 by default; None: no limit;
+        a slow callable has no other limit). When it runs out after the candidates' blocks are known, the result is the
         best design over the candidates with status ``"user_limit"``, and its bound holds
         over the candidates only; before, a one-line InvalidInputError says so.
+    feasible : callable, optional
+        ``f(q) -> bool (m,)`` for poses (m, n): the poses allowed (e.g. those of a measuring
+        cell). Candidates it rejects are dropped; box maxima and polished poses join only
+        when it accepts them, so every pose returned satisfies it.
     **settings
         Those of :func:`select` and ``n_candidates`` (2000), ``kinds`` ("grid", "vertices",
         "random"), ``box_rounds`` (6), ``box_starts`` (8), ``polish`` (True),
@@ -402,6 +428,9 @@ def select_continuous(jac_fn: Callable[[Array], Array], lower: Array, upper: Arr
                                 f"coordinate {j} has {lo[j]} > {hi[j]}.")
     st = CandidateSettings.from_options(settings, where, word="parameter")
     check_limit(st.n_candidates, "MAX_CANDIDATES", "the 'n_candidates' parameter", where)
+    if feasible is not None and not callable(feasible):
+        raise InvalidInputError(f"The 'feasible' parameter of {where} must be callable. "
+                                f"Got {type(feasible).__name__} instead.")
     limit = np.inf if max_time is None else float(check_array(max_time, "max_time", where, ndim=0))
     if not limit > 0:
         raise InvalidInputError(f"The 'max_time' parameter of {where} must be a number of seconds "
@@ -418,6 +447,8 @@ def select_continuous(jac_fn: Callable[[Array], Array], lower: Array, upper: Arr
         if candidates is not None:
             extra = check_array(candidates, "candidates", where, shape=(None, lo.size))
             q_c = np.concatenate([np.clip(extra, lo, hi), q_c])
+        if feasible is not None:
+            q_c = q_c[apply_feasible(feasible, q_c, where)]
         B_c = jac(q_c)
     except _OutOfTime:
         raise InvalidInputError(f"{where}: max_time of {limit:g} s ran out after {calls[0]} jac_fn "
@@ -425,7 +456,7 @@ def select_continuous(jac_fn: Callable[[Array], Array], lower: Array, upper: Arr
                                 "or lower n_candidates.") from None
     try:
         out = design_in_box(jac, lo, hi, q_c, B_c, k, crit, sc, st, rng, _engine_method(meth),
-                            prior=M0, where=where)
+                            prior=M0, feasible=feasible, where=where)
     except _OutOfTime:
         # No jac_fn call left: the best design over the candidates whose blocks are known.
         out = dataclasses.replace(design_on_blocks(B_c, k, crit, sc, st, rng, _engine_method(meth),

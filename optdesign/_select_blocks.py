@@ -20,7 +20,7 @@ from ._validation import check_array
 from .candidates import EngineOutcome
 from .errors import InvalidInputError
 
-__all__ = ["check_blocks", "unscaled"]
+__all__ = ["check_blocks", "unscaled", "base_parameters", "BaseParameters"]
 
 Array = NDArray[np.float64]
 
@@ -95,3 +95,92 @@ def unscaled(out: EngineOutcome, e: int, crit: C.Criterion, p: int, where: str) 
     bounds = dataclasses.replace(b, log_det_max=b.log_det_max + shift, a_min=a_min,
                                  linear_min={})
     return dataclasses.replace(out, value=float(value), bounds=bounds)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class BaseParameters:
+    """The identifiable columns of candidate blocks (:func:`base_parameters`).
+
+    Attributes
+    ----------
+    index : ndarray (rank,) of int
+        The columns kept (sorted): a basis of what the candidates together can identify.
+    rank : int
+    names : tuple of str or None
+        The names of the kept columns, when names were given.
+    dropped : ndarray of int
+        The other columns: each is a combination of the kept ones (their effect on every
+        candidate's rows is that combination's, to ``tol``).
+    combination : ndarray (rank, p)
+        ``B[..., dropped] = B[..., index] @ combination[:, dropped]`` (identity on ``index``).
+    """
+
+    index: NDArray[np.int64]
+    rank: int
+    names: tuple[str, ...] | None
+    dropped: NDArray[np.int64]
+    combination: Array
+
+    def reduce(self, blocks: Array) -> Array:
+        """The blocks (N, r, p) restricted to the base columns (N, r, rank)."""
+        return np.asarray(blocks, dtype=float)[..., self.index]
+
+
+def base_parameters(blocks: Array, names: Any = None, tol: float = 1e-8) -> BaseParameters:
+    """The base parameters of candidate blocks: columns that the candidates can identify.
+
+    Column-pivoted QR (the method of :func:`optdesign.models.identifiability_report`) of
+    all the candidates' rows, columns scaled to unit norm so that their units do not
+    matter (computed in chunks: the triangular factor of the rows so far and the next
+    chunk, then the pivoted QR of that factor): a pivot
+    ``|R_ii| < tol |R_00|`` ends the rank. ``select(blocks, k, reduce=True)`` designs on the
+    kept columns.
+
+    Parameters
+    ----------
+    blocks : array (N, r, p)
+    names : sequence of p str, optional
+    tol : float
+        Relative pivot tolerance, in (0, 1).
+
+    Returns
+    -------
+    BaseParameters
+    """
+    from scipy.linalg import qr, solve_triangular
+
+    where = "base_parameters"
+    B, _ = check_blocks(blocks, where)
+    p = B.shape[2]
+    tol = float(check_array(tol, "tol", where, ndim=0))
+    if not 0.0 < tol < 1.0:
+        raise InvalidInputError(f"The 'tol' parameter of {where} must be in (0, 1). Got {tol!r} instead.")
+    if names is not None:
+        names = tuple(str(n) for n in names)
+        if len(names) != p:
+            raise InvalidInputError(f"The 'names' parameter of {where} must hold {p} names (one per "
+                                    f"column); got {len(names)}.")
+    N, r, _ = B.shape
+    d = np.sqrt(np.einsum("nrp,nrp->p", B, B))
+    s = np.where(d > 0, d, 1.0)
+    # The triangular factor of all rows in chunks (TSQR: R of [R; next rows]), as accurate as
+    # a QR of the stacked rows (the information matrix itself would square the condition).
+    R0 = np.zeros((0, p))
+    for i in range(0, N, _SCAN_CHUNK):
+        rows = B[i:i + _SCAN_CHUNK].reshape(-1, p) / s
+        R0 = qr(np.vstack([R0, rows]), mode="r")[0][:p]
+    _, R, piv = qr(R0, pivoting=True)
+    rd = np.abs(np.diag(R))
+    rank = int(np.sum(rd > tol * rd[0])) if rd.size and rd[0] > 0 else 0
+    if rank == 0:
+        raise InvalidInputError(f"The 'blocks' parameter of {where} is zero: no column can be identified.")
+    keep, drop = piv[:rank], piv[rank:]
+    beta = solve_triangular(R[:rank, :rank], R[:rank, rank:]) if drop.size else np.zeros((rank, 0))
+    beta = beta / s[keep][:, None] * s[drop][None, :]               # back to the caller's units
+    order = np.argsort(keep)
+    K = np.zeros((rank, p))
+    K[np.arange(rank), keep[order]] = 1.0
+    K[:, drop] = beta[order]
+    idx = np.sort(keep)
+    return BaseParameters(index=idx, rank=rank, names=None if names is None else
+                          tuple(names[j] for j in idx), dropped=np.sort(drop), combination=K)

@@ -110,8 +110,10 @@ def check_identifiable(Bn: Array, k: int, where: str, prior: Array | None = None
     ev = np.linalg.eigvalsh(M)
     rank = int(np.sum(ev > RANK_TOL * max(ev[-1], 1e-300)))
     if rank < p:
+        hint = ("; select(..., reduce=True) designs on the columns they can identify "
+                "(optdesign.base_parameters)" if where == "select" else "")
         raise NotIdentifiableError(f"The candidates of {where} cannot identify all parameters: their "
-                                   f"information has rank {rank} of {p}.")
+                                   f"information has rank {rank} of {p}{hint}.")
 
 
 def check_count(N: int, k: int, where: str, exclude: Index | None = None) -> None:
