@@ -35,7 +35,7 @@ from .certificate import prior_block
 from .relax import SUPPORT_REL, RelaxOutcome, chol_inv, information, kw_threshold, relax
 
 __all__ = ["LARGE_N", "SUBSAMPLE", "LargeRelax", "information_sum", "sensitivities",
-           "screen_threshold", "fingerprint", "relax_large", "figures_large"]
+           "screen_threshold", "fingerprint", "scan", "relax_large", "figures_large"]
 
 Array = NDArray[np.float64]
 Index = NDArray[np.int64]
@@ -52,6 +52,9 @@ CHUNK = 16_384
 F32_MARGIN = 1e-4
 #: Outer rounds at most, and most violating candidates added per round.
 MAX_OUTER, ADD = 12, 4_000
+#: Columns of the working set with a sensitivity above this fraction of the KW threshold
+#: stay in it for the next round (besides the support).
+NEAR = 0.98
 
 
 @dataclass(frozen=True)
@@ -92,6 +95,26 @@ def information_sum(B: Array) -> Array:
     return M
 
 
+def scan(B: Array) -> tuple[Array, tuple[float, float], NDArray[np.float32]]:
+    """One pass over B: ``(information_sum(B), fingerprint(B), B as float32)``.
+
+    The float32 copy (half the caller's array) serves every later pass: converting each
+    chunk again on every pass cost more than the product itself."""
+    N, r, p = B.shape
+    M = np.zeros((p, p))
+    B32 = np.empty(B.shape, dtype=np.float32)
+    v = np.random.default_rng(12345).standard_normal((r * p, 2))
+    fp = np.zeros(2)
+    for s in _chunks(N):
+        blk = B[s:s + CHUNK]
+        F = blk.reshape(-1, p)
+        M += F.T @ F
+        u = np.random.default_rng(s).standard_normal((blk.shape[0], 2))
+        fp += np.einsum("ij,ij->j", blk.reshape(-1, r * p) @ v, u)
+        B32[s:s + CHUNK] = blk
+    return M, (float(fp[0]), float(fp[1])), B32
+
+
 def fingerprint(B: Array) -> tuple[float, float]:
     """Two random projections of all entries of B: a change of any entry changes them
     (almost surely); one matrix-vector pass instead of hashing 600 MB."""
@@ -106,14 +129,15 @@ def fingerprint(B: Array) -> tuple[float, float]:
 
 
 def sensitivities(B: Array, c: float, F: Array, idx: Index | None = None) -> NDArray[np.float32]:
-    """``||c B_i F||_F^2`` for the candidates ``idx`` (all by default), in float32 chunks."""
+    """``||c B_i F||_F^2`` for the candidates ``idx`` (all by default), in float32 chunks
+    (B float64, or its float32 copy from :func:`scan`)."""
     N, r, p = B.shape
     F32 = (c * F).astype(np.float32)
     n = N if idx is None else idx.size
     out = np.empty(n, dtype=np.float32)
     for s in _chunks(n):
         blk = B[s:s + CHUNK] if idx is None else B[idx[s:s + CHUNK]]
-        X = blk.reshape(-1, p).astype(np.float32) @ F32
+        X = blk.reshape(-1, p).astype(np.float32, copy=False) @ F32
         out[s:s + CHUNK] = np.einsum("ij,ij->i", X, X).reshape(-1, r).sum(axis=1)
     return out
 
@@ -147,15 +171,18 @@ def _state(B: Array, c: float, T: Index, wT: Array, crit: Criterion, scales: Arr
 
 # long: the outer column-generation loop (relax on T, pass, screen, add violators) reads as one
 def relax_large(B: Array, c: float, crit: Criterion, scales: Array, tol: float, max_iter: int,
-                T: Index, wT: Array, prior_k: Array | None = None) -> LargeRelax:
+                T: Index, wT: Array, prior_k: Array | None = None,
+                B32: NDArray[np.float32] | None = None) -> LargeRelax:
     """The relaxation over all N candidates of B (caller's units, normalised by ``c``).
 
     ``T``, ``wT``: the first working set and its weights (a subsample's relaxation, solved
     to ``tol`` on T). Rounds: one pass over the kept candidates; stop when the KW gap over
     them is at most ``tol``; else screen (D without a prior), add the :data:`ADD` most
-    violating candidates to the support of wT, and relax again on T from wT.
+    violating candidates to the support of wT, and relax again on T from wT. ``B32``: the
+    float32 copy of B for the passes (:func:`scan`).
     """
     N, r, p = B.shape
+    Bs = B if B32 is None else B32
     screen = crit.name == "D" and prior_k is None
     alive = np.arange(N)
     iters, dropped, rnd = 0, 0, 0
@@ -169,7 +196,7 @@ def relax_large(B: Array, c: float, crit: Criterion, scales: Array, tol: float, 
             converged = False
             break
         F, val, t0 = st
-        s = sensitivities(B, c, F, alive)
+        s = sensitivities(Bs, c, F, alive)
         smax = _exact_max(B, c, F, alive, s) + t0
         gap = crit.kw_gap(val, smax, p)
         sens[:] = -np.inf
@@ -186,7 +213,6 @@ def relax_large(B: Array, c: float, crit: Criterion, scales: Array, tol: float, 
         viol = np.flatnonzero(s > ref * (1.0 + tol))
         viol = alive[viol[np.argsort(-s[viol])][:ADD]]
         viol = np.setdiff1d(viol, T)
-        on = wT > SUPPORT_REL * wT.max()
         if viol.size == 0:
             if inner <= 0.5 * tol:
                 converged = False
@@ -194,6 +220,9 @@ def relax_large(B: Array, c: float, crit: Criterion, scales: Array, tol: float, 
             inner = 0.5 * tol                 # nothing new: the same columns, solved finer
         else:
             inner = max(0.5 * tol, min(inner, 0.01 * gap))
+        # T keeps its support and the columns near the KW threshold (dropped, they return
+        # as violators, one pass over all candidates each time).
+        on = (wT > SUPPORT_REL * wT.max()) | (s[np.searchsorted(alive, T)] >= NEAR * ref)
         T_new = np.concatenate([T[on], viol])
         w_new = np.concatenate([wT[on], np.zeros(viol.size)])
         order = np.argsort(T_new)
@@ -209,7 +238,8 @@ def relax_large(B: Array, c: float, crit: Criterion, scales: Array, tol: float, 
 
 
 def figures_large(B: Array, c: float, w: Array, crit: Criterion, scales: Array,
-                  prior_k: Array | None = None) -> tuple[float, float]:
+                  prior_k: Array | None = None, B32: NDArray[np.float32] | None = None
+                  ) -> tuple[float, float]:
     """:func:`.certificate.figures` of weights w over all N candidates, in chunked passes."""
     T = np.flatnonzero(w > 0)
     st = _state(B, c, T, w[T], crit, scales, prior_k)
@@ -217,5 +247,5 @@ def figures_large(B: Array, c: float, w: Array, crit: Criterion, scales: Array,
         M = information(c * B[T], w[T], prior_k)
         return crit.value(M, scales), np.inf
     F, val, t0 = st
-    s = sensitivities(B, c, F)
+    s = sensitivities(B if B32 is None else B32, c, F)
     return val, _exact_max(B, c, F, np.arange(B.shape[0]), s) + t0

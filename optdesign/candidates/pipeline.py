@@ -40,7 +40,7 @@ from ..errors import InvalidInputError, NotIdentifiableError
 from . import large as _large
 from .certificate import bounds_for, figures
 from .exchange import ExchangeOutcome, exchange, refine
-from .large import LargeRelax, figures_large, fingerprint, information_sum, relax_large
+from .large import LargeRelax, figures_large, relax_large, scan
 from .relax import RelaxOutcome, chol_inv, information, kw_threshold, relax, relax_cvxpy
 from .rounding import round_start
 from .scaling import Scale, normalise
@@ -339,24 +339,25 @@ def _sub_design(B: Array, S0: Index, k: int, crit: Criterion, scales: Array,
 
 
 def _relaxed_large(B: Array, scale: Scale, crit: Criterion, scales: Array,
-                   st: CandidateSettings, S0: Index, w0: Array, prior_k: Array | None
+                   st: CandidateSettings, S0: Index, w0: Array, prior_k: Array | None,
+                   fp: tuple[float, float], B32: NDArray[np.float32]
                    ) -> tuple[LargeRelax, dict[Criterion, tuple[float, float]], Array]:
     """The relaxation over all candidates and the figures of every reported criterion (kept
     per fingerprint of the blocks without a prior, like :func:`.pipeline._relaxed`)."""
     key = None
     if prior_k is None:
-        key = (fingerprint(B), B.shape, crit, np.asarray(scales, dtype=float).tobytes(),
+        key = (fp, B.shape, crit, np.asarray(scales, dtype=float).tobytes(),
                st.tol, st.max_iter, scale.c)
         hit = _LARGE.pop(key, None)
         if hit is not None:
             _LARGE[key] = hit
             return hit
-    lr = relax_large(B, scale.c, crit, scales, st.tol, st.max_iter, S0, w0, prior_k)
+    lr = relax_large(B, scale.c, crit, scales, st.tol, st.max_iter, S0, w0, prior_k, B32)
     lr.relax.weights.setflags(write=False)
     fig = {crit: (lr.relax.value, lr.relax.sens_max)}
     for other in REPORTED:
         if other is not crit:
-            fig[other] = figures_large(B, scale.c, lr.relax.weights, other, scales, prior_k)
+            fig[other] = figures_large(B, scale.c, lr.relax.weights, other, scales, prior_k, B32)
     out = (lr, fig, np.asarray(lr.sens, dtype=float))
     if key is not None:
         _LARGE[key] = out
@@ -381,7 +382,7 @@ def design_large(B: Array, k: int, crit: Criterion, scales: Array, st: Candidate
     """:func:`.pipeline.design_on_blocks` for large N (module docstring); an EngineOutcome."""
     N, r, p = B.shape
     check_count(N, k, where, exclude)
-    M_all = information_sum(B)
+    M_all, fp, B32 = scan(B)
     tr = float(np.trace(M_all)) / N
     scale = Scale(float(np.sqrt(p / tr)) if tr > 0 else 1.0, p)
     prior_n = scale.information(prior)
@@ -390,7 +391,8 @@ def design_large(B: Array, k: int, crit: Criterion, scales: Array, st: Candidate
     S0 = _subsample(N)
     sub = _sub_design(B, S0, k, crit, scales, st, rng, method, prior, exclude, where)
     w0 = sub.relax.weights if sub is not None else np.full(S0.size, 1.0 / S0.size)
-    lr, fig, sens = _relaxed_large(B, scale, crit, scales, st, S0, np.array(w0), prior_k)
+    lr, fig, sens = _relaxed_large(B, scale, crit, scales, st, S0, np.array(w0), prior_k, fp, B32)
+    del B32                                    # 300 MB at 10^6 UR5 blocks: not kept
     rel = lr.relax
     bounds = scale.bounds(bounds_for(fig, p, k), "relaxation")
     sub_idx = None if sub is None else S0[sub.indices]
