@@ -267,6 +267,12 @@ def _wrap(o: EngineOutcome, crit: C.Criterion, meth: str, t0: float) -> SelectRe
                         poses=o.poses, candidates=o.candidates, info=o.info)
 
 
+def _check_callable(f: Any, name: str, where: str, optional: bool = True) -> None:
+    if not callable(f) and not (optional and f is None):
+        raise InvalidInputError(f"The '{name}' parameter of {where} must be callable. "
+                                f"Got {type(f).__name__} instead.")
+
+
 def _engine_method(meth: str) -> str:
     return "relax" if meth == "auto" else meth
 
@@ -417,9 +423,7 @@ def select_continuous(jac_fn: Callable[[Array], Array], lower: Array, upper: Arr
     """
     t0 = time.perf_counter()
     where = "select_continuous"
-    if not callable(jac_fn):
-        raise InvalidInputError(f"The 'jac_fn' parameter of {where} must be callable. "
-                                f"Got {type(jac_fn).__name__} instead.")
+    _check_callable(jac_fn, "jac_fn", where, optional=False)
     lo = check_array(lower, "lower", where, ndim=1)
     hi = check_array(upper, "upper", where, shape=(lo.size,))
     if np.any(lo > hi):
@@ -428,9 +432,7 @@ def select_continuous(jac_fn: Callable[[Array], Array], lower: Array, upper: Arr
                                 f"coordinate {j} has {lo[j]} > {hi[j]}.")
     st = CandidateSettings.from_options(settings, where, word="parameter")
     check_limit(st.n_candidates, "MAX_CANDIDATES", "the 'n_candidates' parameter", where)
-    if feasible is not None and not callable(feasible):
-        raise InvalidInputError(f"The 'feasible' parameter of {where} must be callable. "
-                                f"Got {type(feasible).__name__} instead.")
+    _check_callable(feasible, "feasible", where)
     limit = np.inf if max_time is None else float(check_array(max_time, "max_time", where, ndim=0))
     if not limit > 0:
         raise InvalidInputError(f"The 'max_time' parameter of {where} must be a number of seconds "

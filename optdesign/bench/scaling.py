@@ -97,3 +97,60 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
                      times_baseline(e['greedy']['time_s'], baseline_s), f"{e['bound_time_s'] * 1e3:.0f}", srow])
     lines.append(md_table(["N", "greedy D-eff", "greedy ms", "x evaluate", "bound ms", "optdesign.select"], rows))
     return "\n".join(lines)
+
+
+def large_candidates(robots: tuple[str, ...] = ("ur5", "irb120"),
+                     sizes: tuple[int, ...] = (10 ** 4, 10 ** 5, 10 ** 6), k: int = 20,
+                     k_after: int = 30, seed: int = 0, baseline_max: int = 10 ** 5,
+                     log: Any = None) -> list[dict[str, Any]]:
+    """``select`` on N random candidate blocks per robot and N: one row each, self-contained.
+
+    Per row: wall and CPU time of the first call (k) and of a second call (``k_after``, the
+    relaxation then comes from the cache), log det, D-efficiency against select's own bound,
+    the KW gap of the relaxation, candidates dropped by the screening, and the peak memory
+    *beyond the input blocks* (tracemalloc: numpy's buffers are traced). The candidates of a
+    smaller N are the first ones of the larger (nested sets), so ``log_det`` must not drop
+    as N grows. Up to ``baseline_max`` the ordinary pipeline (no chunking, no screening: the
+    code before the large path) runs in the same process on the same blocks, and the row gives
+    ``cpu_ratio`` = its CPU time / the large path's.
+    """
+    import tracemalloc
+
+    from .. import load_example, select
+    from ..candidates import large
+
+    rows: list[dict[str, Any]] = []
+    for robot in robots:
+        model = load_example(robot)
+        q = model.random_poses(max(sizes), np.random.default_rng(seed))
+        B_all = model.weighted_jacobian(q)
+        for N in sizes:
+            B = B_all[:N]
+            row: dict[str, Any] = {"robot": robot, "N": N, "k": k, "p": model.n_params}
+            tracemalloc.start()
+            t, c = time.perf_counter(), time.process_time()
+            r = select(B, k, "D", seed=seed)
+            row.update(time_s=time.perf_counter() - t, cpu_s=time.process_time() - c,
+                       peak_gb=tracemalloc.get_traced_memory()[1] / 1e9)
+            tracemalloc.stop()
+            row.update(log_det=r.value, d_eff=r.efficiency, kw_gap=r.info["relax_gap"],
+                       dropped=int(r.info.get("screened", 0)), status=r.status)
+            t, c = time.perf_counter(), time.process_time()
+            r2 = select(B, k_after, "D", seed=seed)
+            row.update(after_time_s=time.perf_counter() - t, after_cpu_s=time.process_time() - c,
+                       after_log_det=r2.value, after_d_eff=r2.efficiency)
+            if N <= baseline_max and N > large.LARGE_N:
+                old, large.LARGE_N = large.LARGE_N, 10 ** 12
+                try:
+                    c = time.process_time()
+                    b = select(B, k, "D", seed=seed)
+                    row.update(baseline_cpu_s=time.process_time() - c, baseline_log_det=b.value,
+                               baseline_d_eff=b.efficiency)
+                    row["cpu_ratio"] = row["baseline_cpu_s"] / row["cpu_s"]
+                finally:
+                    large.LARGE_N = old
+            if log is not None:
+                log(f"  large candidates: {robot} N = {N}: {row['cpu_s']:.2f} s CPU, "
+                    f"log det {row['log_det']:.3f}, eff {row['d_eff']:.4f}")
+            rows.append(row)
+    return rows
