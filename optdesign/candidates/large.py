@@ -4,7 +4,7 @@ Above :data:`LARGE_N` candidates the blocks are never copied or normalised as a 
 caller's (N, r, p) array is read in chunks of :data:`CHUNK` candidates, times the
 normalisation factor ``c`` on the fly), and the relaxation runs in outer rounds of column
 generation: the barrier Newton method of :mod:`.relax` on a working set T of candidates (a
-random subsample first), then one pass over the candidates still in play computes every
+subsample first), then one pass over the candidates still in play computes every
 sensitivity at the weights found, and the most violating ones join T. A pass is a
 (chunk r, p) x (p, p) product in float32 (half the time and memory of float64); the few
 candidates within :data:`F32_MARGIN` of the largest sensitivity are recomputed in float64,
@@ -42,8 +42,8 @@ Index = NDArray[np.int64]
 
 #: Above this many candidates, :func:`.pipeline.design_on_blocks` takes the chunked path.
 LARGE_N = 50_000
-#: Size of the random subsample whose relaxation starts the outer rounds (and whose exact
-#: design seeds the exchange over all candidates).
+#: Least size of the subsample (the first candidates) whose relaxation starts the outer
+#: rounds and whose exact design seeds the exchange over all candidates.
 SUBSAMPLE = 10_000
 #: Candidates per chunk of a pass (a float32 chunk of UR5 blocks is 5 MB).
 CHUNK = 16_384

@@ -18,8 +18,8 @@ over every candidate. The certificate is always computed over all candidates.
 
 Above :data:`.large.LARGE_N` candidates, :func:`design_large` gives the same result in
 chunks, with the relaxation screened (:mod:`.large`): the blocks are never copied whole,
-a random subsample is designed by the ordinary pipeline first, the relaxation over all
-candidates starts from the subsample's, and the exchange runs over the relaxation's support,
+the first tenth of the candidates (at least 10 000) is designed first by the same
+function, the relaxation over all candidates starts from the subsample's, and the exchange runs over the relaxation's support,
 the ``pool_size`` most sensitive candidates and the subsample's design (also refined over
 that pool as one more start): the design returned is never worse than the subsample's.
 """
@@ -312,15 +312,21 @@ _LARGE_SIZE = 2
 #: Exchange starts on many candidates, times the setting's; and how many of the subsample's
 #: distinct exchange optima are refined over the pool.
 LARGE_STARTS, SUB_REFINED = 2, 2
+#: The subsample is the first N / SUB_FRACTION candidates (at least ``large.SUBSAMPLE``).
+SUB_FRACTION = 10
 #: Distinct start results refined over the whole pool (the ordinary pipeline refines 2): the
 #: refined optimum depends on the start more than on the start's own value.
 LARGE_REFINED = 6
 
 
 def _subsample(N: int) -> Index:
-    """A fixed random subsample (the same for the same N: the relaxation does not depend on
-    the seed, so a sweep over k shares it)."""
-    return np.sort(np.random.default_rng(0).choice(N, size=_large.SUBSAMPLE, replace=False))
+    """The first ``max(SUBSAMPLE, N // SUB_FRACTION)`` candidates.
+
+    A prefix, so that candidate sets that grow by appending nest: the design on N is never
+    worse than the design on its first N / 10 (itself never worse than on its first N / 100,
+    ...), the case of a user who adds poses to a set. Above ``LARGE_N`` the subsample takes
+    this path itself, and its relaxation (near-optimal over all N) starts the outer rounds."""
+    return np.arange(max(_large.SUBSAMPLE, N // SUB_FRACTION))
 
 
 def _sub_design(B: Array, S0: Index, k: int, crit: Criterion, scales: Array,
@@ -332,8 +338,8 @@ def _sub_design(B: Array, S0: Index, k: int, crit: Criterion, scales: Array,
         ex = np.flatnonzero(np.isin(S0, exclude))
         ex = ex if ex.size else None
     try:
-        return design_on_blocks(B[S0], k, crit, scales, st, rng, method, prior=prior, exclude=ex,
-                                where=where)
+        return design_on_blocks(B[:S0.size], k, crit, scales, st, rng, method, prior=prior,
+                                exclude=ex, where=where)            # a prefix: a view, no copy
     except (InvalidInputError, NotIdentifiableError):
         return None
 

@@ -121,9 +121,23 @@ def test_never_worse_than_on_the_nested_subsample(ur5_blocks, small_thresholds, 
     for n2 in (3000, 6000):
         B2 = ur5_blocks[:n2]
         big = optdesign.select(B2, 16, crit, seed=seed)
-        sub = optdesign.select(B2[big.info["subsample"]], 16, crit, seed=seed)
+        n1 = big.info["subsample"].size
+        assert np.array_equal(big.info["subsample"], np.arange(n1))     # a prefix
+        sub = optdesign.select(B2[:n1], 16, crit, seed=seed)
         assert big.info["subsample_value"] == sub.value
         assert sign * (big.value - sub.value) >= 0
+
+
+def test_never_worse_than_a_prefix_two_levels_down(ur5_blocks, monkeypatch) -> None:
+    # 6000 -> its first 600 (the large path again) -> its first 300 (the ordinary one): the
+    # values never drop along the ladder of nested prefixes.
+    monkeypatch.setattr(lg, "LARGE_N", 500)
+    monkeypatch.setattr(lg, "SUBSAMPLE", 300)
+    monkeypatch.setattr(lg, "ADD", 200)
+    vals = [optdesign.select(ur5_blocks[:n], 14, "D", seed=4).value for n in (300, 600, 6000)]
+    assert vals[0] <= vals[1] <= vals[2]
+    top = optdesign.select(ur5_blocks, 14, "D", seed=4)
+    assert top.info["subsample"].size == 600 and top.info["subsample_value"] == vals[1]
 
 
 def test_fingerprint_sees_one_changed_entry(ur5_blocks) -> None:
