@@ -156,6 +156,9 @@ def base_parameters(blocks: Array, names: Any = None, tol: float = 1e-8) -> Base
     if not 0.0 < tol < 1.0:
         raise InvalidInputError(f"The 'tol' parameter of {where} must be in (0, 1). Got {tol!r} instead.")
     if names is not None:
+        if isinstance(names, str) or not hasattr(names, "__len__"):
+            raise InvalidInputError(f"The 'names' parameter of {where} must be a sequence of {p} "
+                                    f"names. Got {names!r} instead.")
         names = tuple(str(n) for n in names)
         if len(names) != p:
             raise InvalidInputError(f"The 'names' parameter of {where} must hold {p} names (one per "

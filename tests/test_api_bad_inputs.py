@@ -32,6 +32,7 @@ def _baselines() -> dict:
         "design": (("paper-2dof", 4), {"method": "exchange", "seed": 0}),
         "evaluate": (("paper-6dof", "paper-6dof-eq10"), {}),
         "select": ((blocks, 4), {"seed": 0}),
+        "base_parameters": ((blocks,), {}),
         "select_continuous": ((_jac, [-1, -1], [1, 1], 4), {"n_candidates": 50, "polish": False, "seed": 0}),
         "order_plan": (("paper-6dof", optdesign.load_plan("paper-6dof-eq10")), {}),
         "load_plan": (("paper-6dof-eq10",), {}),
