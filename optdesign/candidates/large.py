@@ -35,7 +35,7 @@ from .certificate import prior_block
 from .relax import SUPPORT_REL, RelaxOutcome, chol_inv, information, kw_threshold, relax
 
 __all__ = ["LARGE_N", "SUBSAMPLE", "LargeRelax", "information_sum", "sensitivities",
-           "screen_threshold", "fingerprint", "scan", "relax_large", "figures_large"]
+           "screen_threshold", "fingerprint", "scan", "as_float32", "relax_large", "figures_large"]
 
 Array = NDArray[np.float64]
 Index = NDArray[np.int64]
@@ -95,14 +95,10 @@ def information_sum(B: Array) -> Array:
     return M
 
 
-def scan(B: Array) -> tuple[Array, tuple[float, float], NDArray[np.float32]]:
-    """One pass over B: ``(information_sum(B), fingerprint(B), B as float32)``.
-
-    The float32 copy (half the caller's array) serves every later pass: converting each
-    chunk again on every pass cost more than the product itself."""
+def scan(B: Array) -> tuple[Array, tuple[float, float]]:
+    """One pass over B: ``(information_sum(B), fingerprint(B))``."""
     N, r, p = B.shape
     M = np.zeros((p, p))
-    B32 = np.empty(B.shape, dtype=np.float32)
     v = np.random.default_rng(12345).standard_normal((r * p, 2))
     fp = np.zeros(2)
     for s in _chunks(N):
@@ -111,8 +107,16 @@ def scan(B: Array) -> tuple[Array, tuple[float, float], NDArray[np.float32]]:
         M += F.T @ F
         u = np.random.default_rng(s).standard_normal((blk.shape[0], 2))
         fp += np.einsum("ij,ij->j", blk.reshape(-1, r * p) @ v, u)
-        B32[s:s + CHUNK] = blk
-    return M, (float(fp[0]), float(fp[1])), B32
+    return M, (float(fp[0]), float(fp[1]))
+
+
+def as_float32(B: Array) -> NDArray[np.float32]:
+    """B as float32 (half the caller's array), in chunks: it serves every pass of the
+    relaxation (converting each chunk again on every pass cost more than the product)."""
+    B32 = np.empty(B.shape, dtype=np.float32)
+    for s in _chunks(B.shape[0]):
+        B32[s:s + CHUNK] = B[s:s + CHUNK]
+    return B32
 
 
 def fingerprint(B: Array) -> tuple[float, float]:
@@ -130,7 +134,7 @@ def fingerprint(B: Array) -> tuple[float, float]:
 
 def sensitivities(B: Array, c: float, F: Array, idx: Index | None = None) -> NDArray[np.float32]:
     """``||c B_i F||_F^2`` for the candidates ``idx`` (all by default), in float32 chunks
-    (B float64, or its float32 copy from :func:`scan`)."""
+    (B float64, or its float32 copy from :func:`as_float32`)."""
     N, r, p = B.shape
     F32 = (c * F).astype(np.float32)
     n = N if idx is None else idx.size
@@ -179,7 +183,7 @@ def relax_large(B: Array, c: float, crit: Criterion, scales: Array, tol: float, 
     to ``tol`` on T). Rounds: one pass over the kept candidates; stop when the KW gap over
     them is at most ``tol``; else screen (D without a prior), add the :data:`ADD` most
     violating candidates to the support of wT, and relax again on T from wT. ``B32``: the
-    float32 copy of B for the passes (:func:`scan`).
+    float32 copy of B for the passes (:func:`as_float32`).
     """
     N, r, p = B.shape
     Bs = B if B32 is None else B32

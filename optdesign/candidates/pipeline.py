@@ -40,7 +40,7 @@ from ..errors import InvalidInputError, NotIdentifiableError
 from . import large as _large
 from .certificate import bounds_for, figures
 from .exchange import ExchangeOutcome, exchange, refine
-from .large import LargeRelax, figures_large, relax_large, scan
+from .large import LargeRelax, as_float32, figures_large, relax_large, scan
 from .relax import RelaxOutcome, chol_inv, information, kw_threshold, relax, relax_cvxpy
 from .rounding import round_start
 from .scaling import Scale, normalise
@@ -311,12 +311,12 @@ _LARGE: dict[tuple[Any, ...], tuple[LargeRelax, dict[Criterion, tuple[float, flo
 _LARGE_SIZE = 2
 #: Exchange starts on many candidates, times the setting's; and how many of the subsample's
 #: distinct exchange optima are refined over the pool.
-LARGE_STARTS, SUB_REFINED = 2, 2
+LARGE_STARTS, SUB_REFINED = 1, 2
 #: The subsample is the first N / SUB_FRACTION candidates (at least ``large.SUBSAMPLE``).
 SUB_FRACTION = 10
 #: Distinct start results refined over the whole pool (the ordinary pipeline refines 2): the
 #: refined optimum depends on the start more than on the start's own value.
-LARGE_REFINED = 6
+LARGE_REFINED = 4
 
 
 def _subsample(N: int) -> Index:
@@ -346,7 +346,7 @@ def _sub_design(B: Array, S0: Index, k: int, crit: Criterion, scales: Array,
 
 def _relaxed_large(B: Array, scale: Scale, crit: Criterion, scales: Array,
                    st: CandidateSettings, S0: Index, w0: Array, prior_k: Array | None,
-                   fp: tuple[float, float], B32: NDArray[np.float32]
+                   fp: tuple[float, float]
                    ) -> tuple[LargeRelax, dict[Criterion, tuple[float, float]], Array]:
     """The relaxation over all candidates and the figures of every reported criterion (kept
     per fingerprint of the blocks without a prior, like :func:`.pipeline._relaxed`)."""
@@ -358,12 +358,14 @@ def _relaxed_large(B: Array, scale: Scale, crit: Criterion, scales: Array,
         if hit is not None:
             _LARGE[key] = hit
             return hit
+    B32 = as_float32(B)                 # 300 MB at 10^6 UR5 blocks, for this call only
     lr = relax_large(B, scale.c, crit, scales, st.tol, st.max_iter, S0, w0, prior_k, B32)
     lr.relax.weights.setflags(write=False)
     fig = {crit: (lr.relax.value, lr.relax.sens_max)}
     for other in REPORTED:
         if other is not crit:
             fig[other] = figures_large(B, scale.c, lr.relax.weights, other, scales, prior_k, B32)
+    del B32
     out = (lr, fig, np.asarray(lr.sens, dtype=float))
     if key is not None:
         _LARGE[key] = out
@@ -388,7 +390,7 @@ def design_large(B: Array, k: int, crit: Criterion, scales: Array, st: Candidate
     """:func:`.pipeline.design_on_blocks` for large N (module docstring); an EngineOutcome."""
     N, r, p = B.shape
     check_count(N, k, where, exclude)
-    M_all, fp, B32 = scan(B)
+    M_all, fp = scan(B)
     tr = float(np.trace(M_all)) / N
     scale = Scale(float(np.sqrt(p / tr)) if tr > 0 else 1.0, p)
     prior_n = scale.information(prior)
@@ -397,15 +399,13 @@ def design_large(B: Array, k: int, crit: Criterion, scales: Array, st: Candidate
     S0 = _subsample(N)
     sub = _sub_design(B, S0, k, crit, scales, st, rng, method, prior, exclude, where)
     w0 = sub.relax.weights if sub is not None else np.full(S0.size, 1.0 / S0.size)
-    lr, fig, sens = _relaxed_large(B, scale, crit, scales, st, S0, np.array(w0), prior_k, fp, B32)
-    del B32                                    # 300 MB at 10^6 UR5 blocks: not kept
+    lr, fig, sens = _relaxed_large(B, scale, crit, scales, st, S0, np.array(w0), prior_k, fp)
     rel = lr.relax
     bounds = scale.bounds(bounds_for(fig, p, k), "relaxation")
     sub_idx = None if sub is None else S0[sub.indices]
     pool = _large_pool(rel.weights, sens, st.pool_size, sub_idx, exclude)
     Bp = scale.blocks(B[pool])
-    # Twice the starts: they run over the start pool (a few hundred candidates), cheap next
-    # to the relaxation, and more candidates mean more local optima to choose from.
+    # LARGE_STARTS times the starts: they run over the start pool (a few hundred candidates).
     st_x = dataclasses.replace(st, starts=LARGE_STARTS * st.starts)
     out, pool_p = _exact(Bp, rel.weights[pool], k, crit, scales, method, rng, st_x, where, prior_n,
                          prior_k, None, staged=True, sens_all=sens[pool],
