@@ -54,7 +54,7 @@ def test_examples_json(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err = run(["examples", "--json"], capsys)
     assert code == 0 and err == ""
     d = json.loads(out)
-    assert {k: d[k] for k in ("robots", "plans")} == list_examples()
+    assert {k: d[k] for k in list_examples()} == list_examples()   # robots, plans, measurements
     assert {"paper-2dof", "paper-6dof"} <= set(d["robots"]) and "paper-6dof-eq10" in d["plans"]
     for name in d["robots"]:  # where the files are, for a user who starts from one
         assert optdesign.load_robot(d["robot_files"][name]).name == optdesign.load_example(name).name
