@@ -137,7 +137,7 @@ def identify_peers(seed: int = 0, n_fit: int = 30, n_held: int = 200) -> dict[st
     """optdesign.identify and FIGAROH on the same synthetic UR5 measurements: held-out RMS and time.
 
     The truth is the shipped ``ur5`` with every geometric value off by 1 mm / 0.1 deg (std),
-    seen by a device 1.1 m and 40 deg away from the base, 20 um noise per coordinate; FIGAROH
+    seen by a device 1.0 m and 40 deg away from the base, 20 um noise per coordinate; FIGAROH
     calibrates the shipped ``ur5.urdf`` (the same nominal arm; the marker on ``tool0``).
     """
     from .. import identify, load_example

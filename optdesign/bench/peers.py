@@ -83,8 +83,30 @@ def run(ctx: Context) -> dict[str, Any]:
     if thr is not None:
         ubt = d_bound(blocks, thr["count"], iters=150 if ctx.quick else 400)
         thr["d_eff"] = float(np.exp((thr["log_det"] - ubt) / p))
+    from .figaroh_calibration import identify_peers
+
+    ctx.log("  peers: identify vs FIGAROH's calibration fit")
     return {"name": NAME, "arm": arm, "p": p, "N": N, "figaroh": msg, "figaroh_threshold": thr,
-            "figaroh_time_s": t_fig, "rows": rows}
+            "figaroh_time_s": t_fig, "rows": rows, "identify": identify_peers(ctx.seed)}
+
+
+def _identify_markdown(d: dict[str, Any]) -> str:
+    """Held-out error and time of optdesign.identify and FIGAROH's LM fit on the same measurements."""
+    names = {"optdesign": "optdesign.identify", "figaroh_structural": "FIGAROH, structural selection (default)",
+             "figaroh_excitation": "FIGAROH, excitation selection"}
+    rows = [[names[k], r.get("n_params", "n/a"),
+             "n/a" if r.get("held_out_rms_m") is None else f"{r['held_out_rms_m'] * 1e6:.1f}",
+             "n/a" if r.get("fit_rms_m") is None else f"{r['fit_rms_m'] * 1e6:.1f}",
+             f"{r['time_s'] * 1e3:.0f}" if "time_s" in r else "n/a",
+             r["status"] if r["status"] in ("ok", "converged") else r.get("message", r["status"])]
+            for k, r in d["rows"].items()]
+    return "\n".join([
+        f"**Identification on the same measurements:** {d['n_fit']} random poses of a perturbed ur5 (1 mm / "
+        f"0.1 deg std, device frame 1.0 m and 40 deg from the base, {d['noise_std_m'] * 1e6:.0f} um noise), "
+        f"{d['n_held']} held-out poses (nominal model, registered: {d['before_rms_m'] * 1e6:.0f} um RMS). "
+        "FIGAROH calibrates ur5.urdf (full_params, unknown base and marker frames, scipy LM); its time "
+        "includes writing its YAML/CSV inputs and its parameter selection, optdesign's the registration.", "",
+        md_table(["fit", "parameters", "held-out RMS um", "fit RMS um", "ms", "status"], rows)])
 
 
 def markdown(d: dict[str, Any], baseline_s: float) -> str:
@@ -117,4 +139,6 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
                      "n/a" if fk is None else f"{fk['d_eff']:.4f} / {fk['time_s'] * 1e3:.0f}", ods])
     lines.append(md_table(["k", "greedy D-eff / ms", "FIGAROH top-k D-eff / ms", "optdesign.select D-eff / ms"],
                           rows))
+    if "identify" in d:
+        lines += ["", _identify_markdown(d["identify"])]
     return "\n".join(lines)
