@@ -201,12 +201,39 @@ class UrdfCollision:
         oMg, req = st["gdata"].oMg, st["request"]
         tf = [_tf(coal, oMg[g]) for g in range(len(objs))]
         out = []
-        for i, (a, b) in enumerate(st["pairs"]):
+        for i in self._screened(st, tf):
+            a, b = st["pairs"][i]
             if coal.collide(objs[a].geometry, tf[a], objs[b].geometry, tf[b], req, coal.CollisionResult()):
                 out.append((i, (objs[a].geometry, tf[a], objs[b].geometry, tf[b])))
                 if stop:
                     break
         return out
+
+    @staticmethod
+    def _screened(st: dict[str, Any], tf: list[Any]) -> NDArray[np.int64]:
+        """Indices, in order, of the pairs whose bounding spheres come within
+        :data:`SCREEN_SLACK` of each other at placements ``tf``: the others cannot collide.
+
+        Each shape's sphere encloses its local bounding box (coal's ``aabb_center`` and
+        ``aabb_radius``), so two shapes whose spheres are apart are apart; the slack keeps
+        every pair coal could call touching within its tolerances, so the verdict and the
+        amounts are those of the exhaustive check.
+        """
+        pairs = st["pairs"]
+        if not SCREEN or not pairs:
+            return np.arange(len(pairs))
+        if "spheres" not in st:
+            objs = st["geom"].geometryObjects
+            for o in objs:
+                o.geometry.computeLocalAABB()
+            st["spheres"] = (np.array([np.asarray(o.geometry.aabb_center, dtype=float) for o in objs]),
+                             np.array([float(o.geometry.aabb_radius) for o in objs]),
+                             np.array(pairs, dtype=np.int64).reshape(-1, 2))
+        c, r, ab = st["spheres"]
+        R = np.array([t.getRotation() for t in tf])
+        w = np.einsum("gij,gj->gi", R, c) + np.array([t.getTranslation() for t in tf])
+        gap = np.linalg.norm(w[ab[:, 0]] - w[ab[:, 1]], axis=1) - r[ab[:, 0]] - r[ab[:, 1]]
+        return np.flatnonzero(gap <= SCREEN_SLACK)
 
     def _columns(self, q: Any) -> NDArray[np.float64]:
         q = np.atleast_2d(np.asarray(q, dtype=float))
@@ -372,6 +399,13 @@ class UrdfCollision:
         moves = np.array([[st["jids"][j] in list(pm.supports[o.parentJoint]) for j in range(n)] for o in objs])
         turn = np.array([1.0 if t == "revolute" else 0.0 for t in model.joint_types])
         return np.where(moves, speed + np.array(radius)[:, None] * turn[None, :], 0.0), moves
+
+
+#: Whether pairs are screened by bounding spheres before coal's query (off: every pair is
+#: asked, the reference the screened check is compared with).
+SCREEN = True
+#: Pairs whose bounding spheres are less than this apart (m) go to coal's exact query.
+SCREEN_SLACK = 1e-3
 
 
 def _tf(coal: Any, M: Any) -> Any:
