@@ -32,7 +32,7 @@ TUTORIAL = TEXT["docs/tutorial.md"]
 
 #: Commands run elsewhere in the suite, exactly as written plus an output folder: the quick
 #: benchmark suite takes about a minute and has its own end-to-end test.
-ELSEWHERE = {"optdesign bench --quick": "tests/cli/test_bench_quick_suite.py"}
+ELSEWHERE = {"optdesign bench --quick": "tests/bench/test_bench_quick_suite.py"}
 #: Shown outputs whose figures are illustrative: the run times of a plan that ``auto`` designs
 #: (they change with the plan found); the lines are compared with their numbers masked.
 ILLUSTRATIVE = ("optdesign order u12.csv --example ur5",)
