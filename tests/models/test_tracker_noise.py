@@ -341,8 +341,13 @@ def test_station_choice_against_brute_force() -> None:
     assert set(range(model.n_params - 6, model.n_params)) <= set(idx.tolist())  # frames identifiable
     q = model.random_poses(9, np.random.default_rng(11))
 
+    # Each pose's information from each station, once: an assignment's is their sum.
+    per = {(k, s): _info_with_stations(model, q[k:k + 1], np.array([s])) for k in range(9) for s in range(2)}
+
     def log_det(qq, a):
-        sign, ld = np.linalg.slogdet(_info_with_stations(model, qq, np.asarray(a))[np.ix_(idx, idx)])
+        rows = [int(np.flatnonzero((q == row).all(axis=1))[0]) for row in qq]
+        M = sum(per[k, int(s)] for k, s in zip(rows, a))
+        sign, ld = np.linalg.slogdet(M[np.ix_(idx, idx)])
         return ld if sign > 0 else -np.inf
 
     B = ident.weighted_jacobian(q)
