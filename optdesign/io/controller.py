@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._validation import readonly
+from ..formats.robot_toml import check_keys
 from ..errors import InvalidInputError, RobotFileError
 
 __all__ = ["Controller", "parse_controller", "controller_csv", "save_controller_plan"]
@@ -70,10 +71,7 @@ def parse_controller(table: dict[str, Any], model: Any, where: str) -> Controlle
     """The ``[controller]`` table of a robot file (one-line RobotFileError on a bad key or value)."""
     if not isinstance(table, dict):
         raise RobotFileError(f"{where}: 'controller' must be a table ([controller]).")
-    unknown = sorted(set(table) - _KEYS)
-    if unknown:
-        raise RobotFileError(f"{where}: unknown key(s) {', '.join(unknown)} in [controller]; "
-                             f"allowed: {', '.join(sorted(_KEYS))}.")
+    check_keys(table, _KEYS, where, "controller")
     n, types = model.n_joints, tuple(model.joint_types)
     sign = _list(table, "joint_sign", n, where)
     if sign is None:

@@ -43,16 +43,9 @@ if SHARE is None:
     pytest.skip("example-robot-data is not installed", allow_module_level=True)
 ROBOTS = SHARE / "example-robot-data" / "robots"
 
-#: name -> (URDF, SRDF, base link, tip link)
-ARMS = {
-    "ur10": ("ur_description/urdf/ur10_robot.urdf", "ur_description/srdf/ur5.srdf", "base_link", "tool0"),
-    "z1": ("z1_description/urdf/z1.urdf", "z1_description/srdf/z1.srdf", "link00", "link06"),
-    "panda": ("panda_description/urdf/panda.urdf", "panda_description/srdf/panda.srdf", "panda_link0",
-              "panda_hand_tcp"),
-    "kinova": ("kinova_description/robots/kinova.urdf", "kinova_description/srdf/kinova.srdf",
-               "j2s6s200_link_base", "j2s6s200_end_effector"),
-    "xarm7": ("xarm_description/urdf/xarm7.urdf", "xarm_description/srdf/xarm7.srdf", "link_base", "link_eef"),
-}
+#: name -> (URDF, SRDF, base link, tip link): the arms the bench's rows use too (file paths only;
+#: every computation below is this test's own).
+from optdesign.bench.cells_real import ARMS  # noqa: E402
 FAST = ("ur10", "z1")
 SLOW = pytest.mark.skipif(not os.environ.get("OPTDESIGN_SLOW_TESTS"),
                           reason="slow: set OPTDESIGN_SLOW_TESTS=1 to run every arm")

@@ -10,7 +10,6 @@ import pytest
 
 import optdesign
 from optdesign._calibrated_file import write_calibrated
-from optdesign._synthetic_measurements import perturbed_robot
 from optdesign.bench.figaroh_calibration import figaroh_identify
 from optdesign.io.calibration import calibration_of, device_matrix
 from optdesign.io.examples import example_path
@@ -26,13 +25,10 @@ def _rms(a: np.ndarray, b: np.ndarray) -> float:
 
 
 @pytest.fixture(scope="module")
-def case():
-    """The identify tests' case: the perturbed UR5 seen 1 m and 40 deg away, 20 um noise."""
-    model = optdesign.load_example("ur5")
-    truth = perturbed_robot(model, seed=11, device_xyz_m=(0.8, -0.6, 0.3), device_rpy_deg=(15, -10, 40))
-    rng = np.random.default_rng(3)
-    q, qh = model.random_poses(30, rng), model.random_poses(200, rng)
-    return model, q, truth.measure(q, rng), qh, truth.measure(qh, rng)
+def case(ur5_case):
+    """The identify tests' case (tests/identify/conftest.py) without the truth."""
+    model, _, q, y, qh, yh = ur5_case
+    return model, q, y, qh, yh
 
 
 def test_urdf_is_the_dh_arm_the_measurements_come_from(case):

@@ -84,13 +84,6 @@ def independent_fit(q: np.ndarray, y: np.ndarray, table0: np.ndarray, marker0: n
     return lambda qq: dh_points(tab, mk, qq) @ R.T + t
 
 
-@pytest.fixture(scope="module")
-def ur5_case():
-    model = optdesign.load_example("ur5")
-    truth = perturbed_robot(model, seed=11, device_xyz_m=(0.8, -0.6, 0.3), device_rpy_deg=(15, -10, 40))
-    rng = np.random.default_rng(3)
-    q, qh = model.random_poses(30, rng), model.random_poses(200, rng)
-    return model, truth, q, truth.measure(q, rng), qh, truth.measure(qh, rng)
 
 
 def test_exported_model_predicts_held_out_points_as_well_as_an_independent_full_lm_fit(ur5_case, tmp_path):
