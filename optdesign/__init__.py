@@ -21,6 +21,7 @@ from .errors import (InvalidInputError, NotIdentifiableError, OptdesignError, Pl
 from ._evaluate import evaluate
 from .compensate import CompensateResult, compensate
 from .identify import IdentifyResult, identify
+from ._validation_design import ValidationDesign, design_validation
 from .evaluation import Evaluation
 from .models import KinematicModel, PlanarModel
 from .io import list_examples, load_example, load_plan, load_robot
@@ -40,6 +41,8 @@ __all__ = [
     "evaluate",
     "identify",
     "IdentifyResult",
+    "design_validation",
+    "ValidationDesign",
     "compensate",
     "CompensateResult",
     "select",

@@ -93,7 +93,10 @@ class IdentifyResult:
     fixed : tuple of str
         What stays at nominal, and why.
     validation : dict or None
-        Held-out RMS / max position error before (nominal, registered) and after.
+        Held-out RMS / max position error before (nominal, registered) and after, and
+        ``accuracy_rms_m``: the after RMS with the noise's share removed
+        (``sqrt(mean |e|^2 - trace(noise covariance))``), the estimate a validation design
+        (:func:`optdesign.design_validation`) is made for.
     elapsed_s : float
     """
 
@@ -336,8 +339,14 @@ def _validation(prob: FitProblem, fit: FitOutcome, held: MeasurementTable) -> di
         return float(np.sqrt(np.mean(v ** 2))), float(np.max(v))
 
     (b_rms, b_max), (a_rms, a_max) = stats(before), stats(after)
+    # The accuracy estimate of the validation design (optdesign.design_validation): the mean
+    # squared error less the noise's share, each point's sum of its coordinates' variances.
+    var = np.sum((prob.sigma[:3] if prob.full.measurement == "pose" else prob.sigma).reshape(-1, 3) ** 2, axis=1)
+    seen = np.isfinite(after)
+    excess = float(np.mean(after[seen] ** 2 - np.broadcast_to(var, after.shape)[seen]))
     return {"n_poses": int(held.q.shape[0]), "source": held.source, "before_rms_m": b_rms,
-            "before_max_m": b_max, "after_rms_m": a_rms, "after_max_m": a_max}
+            "before_max_m": b_max, "after_rms_m": a_rms, "after_max_m": a_max,
+            "accuracy_rms_m": math.sqrt(max(excess, 0.0))}
 
 
 def _nominal_registration(prob: FitProblem) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -481,6 +490,7 @@ def format_identify(res: IdentifyResult) -> str:
         v = res.validation
         lines.append(f"  held-out ({v['n_poses']} poses, {v['source']}): before RMS {v['before_rms_m'] * 1e3:.4f} "
                      f"mm, max {v['before_max_m'] * 1e3:.4f} mm; after RMS {v['after_rms_m'] * 1e3:.4f} mm, "
-                     f"max {v['after_max_m'] * 1e3:.4f} mm")
+                     f"max {v['after_max_m'] * 1e3:.4f} mm; accuracy (the noise's share removed) RMS "
+                     f"{v['accuracy_rms_m'] * 1e3:.4f} mm")
     lines.append(f"  time: {res.elapsed_s:.3f} s, {res.nfev} evaluations")
     return "\n".join(lines)

@@ -8,6 +8,7 @@ from typing import Any
 
 from ._common import add_json_argument, add_plan_file_arguments, add_robot_arguments, print_json, robot_from_args
 from ._sequential import add_sequential_arguments, design_kwargs, run_target, wants_target
+from ._validation_poses import add_validation_arguments, design_for, format_validation, validation_path
 
 HELP = "design the measurement poses for a robot"
 EXAMPLE = """optdesign solve --example paper-6dof --method auto --json
@@ -18,6 +19,7 @@ optdesign solve --example ur5 --poses 40 --criterion A --max-iter 3000 --time-bu
 optdesign solve --example irb120 --measured done.csv --poses 8      # 8 poses that complement done.csv
 optdesign solve --example ur5 --criterion I --task task.csv --poses 20
 optdesign solve --example paper-6dof --target-std-mm 0.03 --max-poses 40   # fewest poses
+optdesign solve --example ur5 --poses 20 --validation 8 --out plan.csv   # + plan-validation.csv
 
 exit codes: 0 a plan was produced (read its status), 1 no plan was produced (status infeasible
 or solver_error; --out is left as it was), 2 bad input, 130 interrupted (Ctrl-C; nothing written)"""
@@ -71,6 +73,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--route", metavar="ROUTE.csv",
                    help="with --order: the whole run as CSV (every stop in order, via poses included)")
     add_sequential_arguments(p)
+    add_validation_arguments(p)
     add_json_argument(p)
 
 
@@ -140,6 +143,11 @@ def run(args: argparse.Namespace) -> int:
         if not args.order:
             raise InvalidInputError("--route needs --order (the route is the ordered measuring run).")
         check_route_output(args.route)
+    args.validation_file = validation_path(args, counts)
+    if args.validation is not None and wants_target(args):
+        from ..errors import InvalidInputError
+
+        raise InvalidInputError("--validation takes a plan of one pose count, not a --target-* search.")
     model = robot_from_args(args)
     if args.order:
         from ..motion import check_home, motion_of
@@ -212,14 +220,20 @@ def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa
         res, ordering = _ordered(res, model)
         if ordering is None:
             return EXIT_NO_PLAN
+    valid = design_for(res, model, args)
+    items = [] if valid is None or not args.validation_file else \
+        plan_file_items(valid.plan, args.validation_file, model, args)
     if ordering is not None:
         from .order import write_run_files
 
         write_run_files(ordering, model, args, out=args.out, route=args.route)
     elif args.out and res.plan is not None:
-        atomic_write_all(plan_file_items(res.plan, args.out, model, args))
+        items = plan_file_items(res.plan, args.out, model, args) + items   # all or none
+    atomic_write_all(items)
     if args.json:
         d = res.to_dict()
+        if valid is not None:
+            d["validation"] = {**valid.to_dict(), "out": args.validation_file}
         if args.out and res.plan is not None:
             d["out"] = args.out
         if args.route and ordering is not None:
@@ -236,6 +250,8 @@ def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa
             print()
         if res.evaluation is not None:
             print(format_evaluation(res.evaluation))
+        if valid is not None:
+            print(format_validation(valid, model, args.validation_file))
         if ordering is not None:
             print("\nmeasuring run (--order):")
             print(ordering.format_table())
