@@ -22,7 +22,7 @@ from .errors import InvalidInputError
 from .formats.files import atomic_write, check_output_path
 from .models.chain_ops import forward, perturbation_ops, NUMPY
 
-__all__ = ["write_calibrated", "calibrated_toml", "toml_text"]
+__all__ = ["write_calibrated", "calibrated_toml", "toml_text", "check_writable_kind"]
 
 _KINDS = ("dh", "mdh", "urdf")
 
@@ -192,6 +192,16 @@ def _tool0(meas: dict[str, Any]) -> Any:
     return rpy_matrix(meas.get("tool_xyz_m", [0, 0, 0]), np.radians(meas.get("tool_rpy_deg", [0, 0, 0])))
 
 
+def check_writable_kind(model: Any) -> None:
+    """Refuse a robot whose file cannot hold the identified values (a planar chain: no link angles)."""
+    from .models.planar import PlanarModel
+
+    if isinstance(getattr(model, "full", model), PlanarModel):
+        raise InvalidInputError(f"identify --out: a planar robot file (kind = \"planar\") holds link lengths "
+                                f"only, not the identified link angles of {model.name!r}; the values are in the "
+                                "report (--json).")
+
+
 def write_calibrated(res: Any, robot_path: str | Path | None, out: str | Path,
                      nominal_name: str | None = None) -> Path:
     """Write the calibrated robot file ``out`` (atomically) and check that it loads back.
@@ -203,6 +213,7 @@ def write_calibrated(res: Any, robot_path: str | Path | None, out: str | Path,
     if robot_path is None:
         raise InvalidInputError("identify: writing a calibrated robot file needs the nominal robot's file "
                                 "(a path or a shipped example name), not a model object.")
+    check_writable_kind(res.model)
     target = check_output_path(out)
     if nominal_name is None:
         nominal_name = os.path.relpath(Path(robot_path).resolve(), target.resolve().parent)

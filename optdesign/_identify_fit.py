@@ -11,6 +11,11 @@ design's identifiable set merged into them; the parameters fitted are the design
 parameters without the base frame's (the same model, noise and reduction as the design),
 less any that the device frame makes dependent (checked on random poses, as the design's
 reduction is). ``R = R0 exp([w])``: the fit works on the small rotation ``w`` and ``t``.
+
+A planar chain (the paper's eq. 1) is measured in its plane: the points are 2-D, the device
+frame a planar motion (one angle, two translations; :data:`PLANAR_DEVICE_NAMES`), whose
+rotation the link orientation offsets ``dth_i`` make dependent together, so one of them is
+kept at nominal (the first, by the same pivoted QR).
 """
 
 from __future__ import annotations
@@ -25,13 +30,16 @@ from numpy.typing import NDArray
 from .errors import InvalidInputError, NotIdentifiableError
 from .models import KinematicModel
 from .models.identifiability import BaseParameterModel, IdentifiabilityReport, identifiability_report
+from .models.planar import PlanarModel
 from .models.spatial import SerialModel
 
 __all__ = ["FitProblem", "FitOutcome", "fit_problem", "solve_fit", "kabsch", "rotvec_matrix",
-           "DEVICE_NAMES"]
+           "DEVICE_NAMES", "PLANAR_DEVICE_NAMES"]
 
 #: Names of the device frame's six parameters: the small rotation w (rad), the translation t (m).
 DEVICE_NAMES = ("device_rx", "device_ry", "device_rz", "device_x", "device_y", "device_z")
+#: A planar chain's device frame in its plane: the rotation angle (rad), the translation (m).
+PLANAR_DEVICE_NAMES = ("device_rz", "device_x", "device_y")
 
 #: Central-difference step of the Jacobians (m or rad), as in the Monte-Carlo identification.
 _FD_STEP = 1e-6
@@ -68,13 +76,52 @@ def _rodrigues(w: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def kabsch(P: NDArray[np.float64], Y: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The rigid motion ``(R, t)`` minimising ``sum |R p + t - y|^2`` over paired points (k, 3)."""
+    """The rigid motion ``(R, t)`` minimising ``sum |R p + t - y|^2`` over paired points (k, d)."""
     cp, cy = P.mean(axis=0), Y.mean(axis=0)
     H = (P - cp).T @ (Y - cy)
     U, _, Vt = np.linalg.svd(H)
     s = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
-    R = Vt.T @ np.diag([1.0, 1.0, s]) @ U.T
+    R = Vt.T @ np.diag([1.0] * (P.shape[1] - 1) + [s]) @ U.T
     return R, cy - R @ cp
+
+
+def _rot2(a: float) -> NDArray[np.float64]:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s], [s, c]])
+
+
+#: d/da of a planar rotation by a, at a = 0, applied after R: ``R @ _SKEW2 @ p``.
+_SKEW2 = np.array([[0.0, -1.0], [1.0, 0.0]])
+
+
+def _measurement(full: Any) -> str:
+    """``position`` or ``pose`` (a planar chain measures a position)."""
+    return getattr(full, "measurement", "position")
+
+
+def _dim(full: Any) -> int:
+    """2 for a planar chain (points in its plane), 3 otherwise."""
+    return 2 if isinstance(full, PlanarModel) else 3
+
+
+def _angle_scale(full: Any) -> float:
+    """Metres per radian of a frame rotation (the chain's reach), for the rank tests."""
+    if isinstance(full, PlanarModel):
+        return float(np.sum(full.link_lengths))
+    return float(full.angle_scale_m)
+
+
+def _planar_jacobian(full: PlanarModel, q: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Jacobian (m, 2, 2n) of the planar chain's end at parameter deviations ``x`` (eq. 1)."""
+    n = full.link_lengths.size
+    theta = np.cumsum(np.atleast_2d(q), axis=1) + x[n:]
+    c, s = np.cos(theta), np.sin(theta)
+    lengths = full.link_lengths + x[:n]
+    # dth_i turns link i alone (eq. 1: theta_i + dth_i)
+    J = np.empty((theta.shape[0], 2, 2 * n))
+    J[:, 0, :n], J[:, 1, :n] = c, s
+    J[:, 0, n:], J[:, 1, n:] = -s * lengths, c * lengths
+    return J
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,10 +129,10 @@ class FitProblem:
     """What is fitted: the chain, the parameters, the data and the starting device frame.
 
     ``chain_index`` are the full model's parameters fitted (besides the device frame);
-    ``z = [w (3), t (3), x[chain_index]]``.
+    ``z = [w (3), t (3), x[chain_index]]`` (a planar chain: ``[angle, t (2), x[chain_index]]``).
     """
 
-    full: SerialModel
+    full: Any
     design: IdentifiabilityReport
     chain_index: NDArray[np.int64]
     device_dependent: tuple[str, ...]
@@ -98,16 +145,28 @@ class FitProblem:
     t0: NDArray[np.float64]
 
     @property
+    def dim(self) -> int:
+        """Coordinates of a measured point: 2 (planar chain) or 3."""
+        return _dim(self.full)
+
+    @property
+    def n_dev(self) -> int:
+        """Parameters of the device frame: 3 in a plane, 6 in space."""
+        return 3 if self.dim == 2 else 6
+
+    @property
     def n_z(self) -> int:
-        return 6 + self.chain_index.size
+        return self.n_dev + self.chain_index.size
 
     def full_params(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
         x = np.zeros(self.full.n_params)
-        x[self.chain_index] = z[6:]
+        x[self.chain_index] = z[self.n_dev:]
         return x
 
     def device(self, z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The device frame ``(R, t)`` of ``z``: robot frame -> device frame."""
+        if self.dim == 2:
+            return self.R0 @ _rot2(float(z[0])), self.t0 + z[1:3]
         return self.R0 @ _rodrigues(z[:3]), self.t0 + z[3:6]
 
     def recentred(self, z: NDArray[np.float64]) -> tuple["FitProblem", NDArray[np.float64]]:
@@ -116,20 +175,20 @@ class FitProblem:
 
         R, t = self.device(z)
         z2 = z.copy()
-        z2[:6] = 0.0
+        z2[:self.n_dev] = 0.0
         return dataclasses.replace(self, R0=R, t0=t), z2
 
     def chain(self, x: NDArray[np.float64], q: NDArray[np.float64] | None = None) -> Any:
         """The robot's measured points (position: (m, k, 3)) or tool frames ((m, 4, 4)) at ``x``."""
         q = self.q if q is None else q
-        if self.full.measurement == "pose":
+        if _measurement(self.full) == "pose":
             return self.full.flange(q, x)
-        return self.full.measure(q, x).reshape(q.shape[0], -1, 3)
+        return self.full.measure(q, x).reshape(q.shape[0], -1, self.dim)
 
     def predict_from(self, chain: Any, R: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
         """Predicted measurement rows (m, r) in the device frame; pose rows hold the tool's rotation
         matrix flattened after the position (compared by :meth:`residual_of`)."""
-        if self.full.measurement == "pose":
+        if _measurement(self.full) == "pose":
             pos = chain[:, :3, 3] @ R.T + t
             rot = R[None] @ chain[:, :3, :3]
             return np.concatenate([pos, rot.reshape(-1, 9)], axis=1)
@@ -140,7 +199,7 @@ class FitProblem:
         """Weighted residuals (prediction - measurement) / noise std of the observed rows, flat."""
         y = self.y if y is None else y
         mask = self.mask if mask is None else mask
-        if self.full.measurement == "pose":
+        if _measurement(self.full) == "pose":
             Rp = pred[:, 3:].reshape(-1, 3, 3)
             Rm = rotvec_matrix(y[:, 3:6])
             rot = matrix_rotvec(Rp @ np.swapaxes(Rm, 1, 2))
@@ -177,11 +236,13 @@ class FitProblem:
         of the translation; at ``w = 0`` (:func:`solve_fit` re-centres there) they are exact. The
         rotation residual's derivative is the small rotation itself, to first order in the residual.
         """
+        if self.dim == 2:
+            return self._planar_jacobian(z, exact)
         R, t = self.device(z)
         x = self.full_params(z)
         chain = self.chain(x)
         m = self.q.shape[0]
-        p = chain[:, None, :3, 3] if self.full.measurement == "pose" else chain   # (m, k, 3)
+        p = chain[:, None, :3, 3] if _measurement(self.full) == "pose" else chain   # (m, k, 3)
         k = p.shape[1]
         Jdev = np.zeros((m, k, 3, 6))
         for i in range(3):
@@ -190,7 +251,7 @@ class FitProblem:
             Jdev[:, :, :, i] = np.cross(e, p) @ R.T
         Jdev[:, :, :, 3:] = np.eye(3)
         Jdev = Jdev.reshape(m, 3 * k, 6)
-        if self.full.measurement == "pose":
+        if _measurement(self.full) == "pose":
             rot = np.zeros((m, 3, 6))
             rot[:, :, :3] = R
             Jdev = np.concatenate([Jdev, rot], axis=1)
@@ -202,20 +263,46 @@ class FitProblem:
         J = np.concatenate([Jdev, Jd], axis=2) / self.sigma[None, :, None]
         return J[self.mask]
 
+    def _planar_jacobian(self, z: NDArray[np.float64], exact: bool) -> NDArray[np.float64]:
+        """:meth:`jacobian` of a planar chain: the device frame's angle turns every point about
+        the frame's origin (``R [[0, -1], [1, 0]] p``)."""
+        R, _ = self.device(z)
+        x = self.full_params(z)
+        p = self.chain(x)                                            # (m, 1, 2)
+        m = p.shape[0]
+        Jdev = np.zeros((m, 2, 3))
+        Jdev[:, :, 0] = p[:, 0] @ (R @ _SKEW2).T
+        Jdev[:, :, 1:] = np.eye(2)
+        Jc = _planar_jacobian(self.full, self.q, x if exact else np.zeros_like(x))[:, :, self.chain_index]
+        J = np.concatenate([Jdev, np.einsum("ij,mjc->mic", R, Jc)], axis=2) / self.sigma[None, :, None]
+        return J[self.mask]
+
     def scales(self) -> NDArray[np.float64]:
         """Metres per unit of each ``z`` entry (angles by the chain's lever arm), for ranks."""
         s = np.asarray(self.full.param_scales, dtype=float)
-        return np.concatenate([np.full(3, self.full.angle_scale_m), np.ones(3), s[self.chain_index]])
+        rot = 1 if self.dim == 2 else 3
+        return np.concatenate([np.full(rot, _angle_scale(self.full)), np.ones(self.n_dev - rot),
+                               s[self.chain_index]])
+
+    @property
+    def device_names(self) -> tuple[str, ...]:
+        return PLANAR_DEVICE_NAMES if self.dim == 2 else DEVICE_NAMES
 
     @property
     def names(self) -> tuple[str, ...]:
-        return DEVICE_NAMES + tuple(self.full.param_names[j] for j in self.chain_index)
+        return self.device_names + tuple(self.full.param_names[j] for j in self.chain_index)
 
 
 def _device_columns(full: SerialModel, q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Jacobian (m, r, 6) of the measurement w.r.t. a small motion of the frame it is expressed in."""
+    """Jacobian (m, r, 6) of the measurement w.r.t. a small motion of the frame it is expressed in
+    ((m, 2, 3) for a planar chain: its angle, then the translation)."""
     m = q.shape[0]
-    if full.measurement == "pose":
+    if _dim(full) == 2:
+        J2 = np.zeros((m, 2, 3))
+        J2[:, :, 0] = full.measure(q) @ _SKEW2.T
+        J2[:, :, 1:] = np.eye(2)
+        return J2
+    if _measurement(full) == "pose":
         p = full.flange(q)[:, None, :3, 3]
     else:
         p = full.measure(q).reshape(m, -1, 3)
@@ -227,7 +314,7 @@ def _device_columns(full: SerialModel, q: NDArray[np.float64]) -> NDArray[np.flo
         J[:, :, :, i] = np.cross(e, p)
         J[:, :, i, 3 + i] = 1.0
     J = J.reshape(m, 3 * k, 6)
-    if full.measurement == "pose":
+    if _measurement(full) == "pose":
         rot = np.zeros((m, 3, 6))
         rot[:, :, :3] = np.eye(3)
         J = np.concatenate([J, rot], axis=1)
@@ -242,10 +329,15 @@ def _split_chain_set(full: SerialModel, design: IdentifiabilityReport) -> tuple[
     names = full.param_names
     absorbed = [n for n in names if n.startswith("base_")]
     cand = [int(j) for j in design.base_index if not names[j].startswith("base_")]
+    if isinstance(full, PlanarModel) and "dth_1" in names:
+        # Turning the plane adds one angle to every link's orientation (exactly): the device
+        # frame's angle and the first link's are one; the others are relative to it.
+        return [j for j in cand if names[j] != "dth_1"], ["dth_1"], []
     q = full.random_poses(design.n_poses, np.random.default_rng(design.seed))
     w = 1.0 / np.asarray(full.noise_std, dtype=float)
-    D = (_device_columns(full, q) * w[None, :, None]).reshape(-1, 6)
-    D[:, :3] /= full.angle_scale_m
+    D = _device_columns(full, q) * w[None, :, None]
+    D = D.reshape(-1, D.shape[2])
+    D[:, :D.shape[1] // 2] /= _angle_scale(full)           # the rotation's columns
     Jc = (full.jacobian(q)[:, :, cand] * w[None, :, None]).reshape(-1, len(cand))
     Jc = Jc / np.asarray(full.param_scales, dtype=float)[cand]
     # Project out the device frame, then rank the rest (a dependent parameter leaves ~0 behind).
@@ -271,27 +363,28 @@ def fit_problem(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.flo
         The measured poses do not identify the parameters (the rank is too low).
     """
     full = model.full if isinstance(model, BaseParameterModel) else model
-    if not isinstance(full, SerialModel):
-        raise InvalidInputError(f"identify works on serial chains (DH, MDH, URDF robots); {model.name!r} "
-                                f"is a {type(full).__name__}.")
+    if not isinstance(full, (SerialModel, PlanarModel)):
+        raise InvalidInputError(f"identify works on serial and planar chains (DH, MDH, URDF, planar "
+                                f"robots); {model.name!r} is a {type(full).__name__}.")
     design = model.report if isinstance(model, BaseParameterModel) else identifiability_report(full)
     kept, dependent, absorbed = _split_chain_set(full, design)
     mask = np.isfinite(y)
-    n_res, n_z = int(mask.sum()), 6 + len(kept)
+    d, n_dev = _dim(full), 3 if _dim(full) == 2 else 6
+    n_res, n_z = int(mask.sum()), n_dev + len(kept)
     if n_res <= n_z:
-        per = 6 if full.measurement == "pose" else y.shape[1]
+        per = 6 if _measurement(full) == "pose" else y.shape[1]
         need = -(-(n_z + 1) // per)
         raise InvalidInputError(
             f"identify: {q.shape[0]} measured pose(s) give {n_res} coordinates for {n_z} parameters "
-            f"(6 of them the device frame); measure at least {need} poses.")
-    chain0 = (full.flange(q)[:, :3, 3][:, None] if full.measurement == "pose"
-              else full.measure(q).reshape(q.shape[0], -1, 3))
-    yp = y[:, :3].reshape(q.shape[0], 1, 3) if full.measurement == "pose" else y.reshape(q.shape[0], -1, 3)
+            f"({n_dev} of them the device frame); measure at least {need} poses.")
+    chain0 = (full.flange(q)[:, :3, 3][:, None] if _measurement(full) == "pose"
+              else full.measure(q).reshape(q.shape[0], -1, d))
+    yp = y[:, :3].reshape(q.shape[0], 1, 3) if _measurement(full) == "pose" else y.reshape(q.shape[0], -1, d)
     seen = np.all(np.isfinite(yp), axis=2)
     P, Y = chain0[seen], yp[seen]
-    if P.shape[0] < 3 or np.linalg.matrix_rank(P - P.mean(axis=0), tol=1e-9) < 2:
-        raise NotIdentifiableError("identify: the measured points lie on a line; the device frame "
-                                   "cannot be registered (measure poses spread in space).")
+    if P.shape[0] < 3 or np.linalg.matrix_rank(P - P.mean(axis=0), tol=1e-9) < d - 1:
+        raise NotIdentifiableError("identify: the measured points coincide or lie on a line; the device "
+                                   "frame cannot be registered (measure poses spread in space).")
     R0, t0 = kabsch(P, Y)
     rms = float(np.sqrt(np.mean(np.sum((P @ R0.T + t0 - Y) ** 2, axis=1))))
     if rms > MAX_REGISTRATION_RMS_M:

@@ -34,7 +34,8 @@ class SyntheticRobot:
     def measure(self, q: NDArray[np.float64], rng: np.random.Generator | None = None) -> NDArray[np.float64]:
         """What the device sees at poses ``q`` (with noise when ``rng`` is given), model row order."""
         full = getattr(self.model, "full", self.model)
-        R, t = self.device[:3, :3], self.device[:3, 3]
+        d = self.device.shape[0] - 1           # 2: a planar chain in its plane
+        R, t = self.device[:d, :d], self.device[:d, d]
         if getattr(full, "measurement", "position") == "pose":
             from ._identify_fit import matrix_rotvec, rotvec_matrix
 
@@ -45,7 +46,7 @@ class SyntheticRobot:
                 noise = rotvec_matrix(rng.standard_normal((q.shape[0], 3)) * self.noise_std_rad)
                 y[:, 3:] = matrix_rotvec(noise @ rotvec_matrix(y[:, 3:]))
             return y
-        pts = full.measure(q, self.params).reshape(q.shape[0], -1, 3) @ R.T + t
+        pts = full.measure(q, self.params).reshape(q.shape[0], -1, d) @ R.T + t
         y = pts.reshape(q.shape[0], -1)
         if rng is not None:
             y = y + rng.standard_normal(y.shape) * self.noise_std_m
@@ -56,15 +57,23 @@ def perturbed_robot(model: KinematicModel, seed: int, length_std_m: float = 1e-3
                     angle_std_rad: float = math.radians(0.1), device_xyz_m: Any = (1.0, -0.7, 0.4),
                     device_rpy_deg: Any = (10.0, -5.0, 35.0), noise_std_m: float = 2e-5,
                     noise_std_rad: float = 2e-5) -> SyntheticRobot:
-    """A true robot near ``model``: every full-model parameter drawn with the given std."""
+    """A true robot near ``model``: every full-model parameter drawn with the given std.
+
+    A planar chain's device frame is in its plane: ``device_xyz_m``'s x, y and the yaw of
+    ``device_rpy_deg`` (a (3, 3) homogeneous matrix).
+    """
+    from .models.planar import PlanarModel
     from .models.spatial import rpy_matrix
 
     full = getattr(model, "full", model)
     rng = np.random.default_rng(seed)
     std = np.where(np.asarray(full.param_kinds) == "angle", angle_std_rad, length_std_m)
     params = rng.standard_normal(full.n_params) * std
-    return SyntheticRobot(model, params, rpy_matrix(device_xyz_m, np.radians(device_rpy_deg)),
-                          noise_std_m, noise_std_rad)
+    device = rpy_matrix(device_xyz_m, np.radians(device_rpy_deg))
+    if isinstance(full, PlanarModel):
+        device = np.delete(np.delete(device, 2, axis=0), 2, axis=1)
+        device[:2, :2] = rpy_matrix((0, 0, 0), (0, 0, math.radians(device_rpy_deg[2])))[:2, :2]
+    return SyntheticRobot(model, params, device, noise_std_m, noise_std_rad)
 
 
 #: The shipped files: name -> (robot, poses, seed of the poses and noise).

@@ -20,13 +20,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._identify_fit import DEVICE_NAMES, FitOutcome, FitProblem, fit_problem, kabsch, solve_fit
+from ._identify_fit import FitOutcome, FitProblem, _measurement, fit_problem, kabsch, solve_fit
+from ._identify_report import format_identify
 from ._threads import with_single_blas_thread
 from ._validation import AnyOf, Instance, Options, Real, StrPath, validate_params
 from .errors import InvalidInputError
 from .formats.measurements import MeasurementTable, as_table, parse_measurements
 from .models import KinematicModel
-from .models.spatial import SerialModel
+from .models.planar import PlanarModel
 
 __all__ = ["identify", "IdentifyResult", "GeometricValue", "format_identify", "read_measurements",
            "OUTLIER_THRESHOLD", "LOSSES"]
@@ -75,9 +76,9 @@ class IdentifyResult:
     full_params : ndarray (p,)
         Deviations of every parameter of the full model (fixed ones 0).
     device_frame : ndarray (4, 4)
-        Robot frame -> device frame (the measurements' frame).
+        Robot frame -> device frame (the measurements' frame); (3, 3) for a planar chain.
     device_std : ndarray (6,)
-        Std of the device frame's small rotation (rad) and translation (m).
+        Std of the device frame's small rotation (rad) and translation (m); (3,) in a plane.
     noise_factor : float
         A-posteriori noise / design noise: ``sqrt(RSS / (N - p))`` of the weighted residuals.
     geometry : tuple of GeometricValue
@@ -140,7 +141,7 @@ class IdentifyResult:
             "std_aposteriori": {n: float(v) for n, v in zip(self.param_names, self.std_aposteriori)},
             "noise_factor": self.noise_factor,
             "device_frame": np.asarray(self.device_frame).tolist(),
-            "device_std": {n: float(v) for n, v in zip(DEVICE_NAMES, self.device_std)},
+            "device_std": {n: float(v) for n, v in zip(self.problem.device_names, self.device_std)},
             "geometry": [g.to_dict() for g in self.geometry],
             "residual_rms_m": self.residual_rms_m, "residual_max_m": self.residual_max_m,
             "residual_rms_rad": self.residual_rms_rad,
@@ -158,9 +159,10 @@ class IdentifyResult:
         from ._identify_fit import matrix_rotvec
 
         qa = np.atleast_2d(np.asarray(q, dtype=float))
-        R, t = self.device_frame[:3, :3], self.device_frame[:3, 3]
+        d = self.problem.dim
+        R, t = self.device_frame[:d, :d], self.device_frame[:d, d]
         pred = self.problem.predict_from(self.problem.chain(self.full_params, qa), R, t)
-        if self.problem.full.measurement == "pose":
+        if _measurement(self.problem.full) == "pose":
             return np.concatenate([pred[:, :3], matrix_rotvec(pred[:, 3:].reshape(-1, 3, 3))], axis=1)
         return pred
 
@@ -193,6 +195,8 @@ def read_measurements(model: KinematicModel, path: str | Path) -> MeasurementTab
 
 def _kind(model: KinematicModel) -> tuple[str, int]:
     full = getattr(model, "full", model)
+    if isinstance(full, PlanarModel):
+        return "planar", 1
     kind = getattr(full, "measurement", "position")
     k = 1 if kind == "pose" else int(np.asarray(getattr(full, "markers", np.zeros((1, 3)))).shape[0])
     return kind, k
@@ -205,7 +209,8 @@ def _table(model: KinematicModel, measurements: Any, what: str) -> MeasurementTa
         return read_measurements(model, measurements)
     if isinstance(measurements, tuple) and len(measurements) == 2:
         kind, k = _kind(model)
-        return as_table(measurements[0], measurements[1], model.n_joints, 6 if kind == "pose" else 3 * k)
+        width = 6 if kind == "pose" else (2 if kind == "planar" else 3 * k)
+        return as_table(measurements[0], measurements[1], model.n_joints, width)
     raise InvalidInputError(f"identify: '{what}' must be a measurement file or a pair (q, y) of arrays.")
 
 
@@ -224,6 +229,9 @@ def _load(robot: Any) -> tuple[KinematicModel, str | None]:
 def _nominal_values(full: Any) -> NDArray[np.float64]:
     """The nominal value of each parameter's geometric quantity (0 for a frame's displacement)."""
     vals = np.zeros(full.n_params)
+    if isinstance(full, PlanarModel):
+        vals[:full.link_lengths.size] = full.link_lengths   # and 0 for the link orientations
+        return vals
     for op in full.ops:
         if op.param >= 0 and op.kind in ("rot", "trans"):
             vals[op.param] = op.offset
@@ -235,7 +243,7 @@ def _nominal_values(full: Any) -> NDArray[np.float64]:
 
 def _value_name(param: str, k_markers: int) -> str:
     for prefix, name in (("dtheta_", "theta_offset_"), ("dalpha_", "alpha_"), ("dbeta_", "beta_"),
-                         ("da_", "a_"), ("dd_", "d_")):
+                         ("da_", "a_"), ("dd_", "d_"), ("dl_", "l_"), ("dth_", "link_angle_")):
         if param.startswith(prefix):
             return name + param[len(prefix):]
     if param.startswith("tool") and param[-3:] in ("_dx", "_dy", "_dz") and k_markers:
@@ -261,7 +269,7 @@ def _geometry(prob: FitProblem, x: NDArray[np.float64], std: NDArray[np.float64]
     full = prob.full
     nominal = _nominal_values(full)
     where = {int(j): i for i, j in enumerate(prob.chain_index)}
-    k = full.markers.shape[0] if full.measurement == "position" else 0
+    k = full.markers.shape[0] if _measurement(full) == "position" and hasattr(full, "markers") else 0
     out = []
     for j, (name, kind) in enumerate(zip(full.param_names, full.param_kinds)):
         i = where.get(j)
@@ -278,8 +286,8 @@ def _geometry(prob: FitProblem, x: NDArray[np.float64], std: NDArray[np.float64]
 def _position_errors(prob: FitProblem, pred: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
     """Length of the position residual of every pose and marker (m, k); NaN where not measured."""
     m = y.shape[0]
-    d = (pred[:, :3] - y[:, :3]) if prob.full.measurement == "pose" else pred - y
-    return np.linalg.norm(d.reshape(m, -1, 3), axis=2)
+    d = (pred[:, :3] - y[:, :3]) if _measurement(prob.full) == "pose" else pred - y
+    return np.linalg.norm(d.reshape(m, -1, prob.dim), axis=2)
 
 
 def _snooping(J: NDArray[np.float64], e: NDArray[np.float64], threshold: float) -> dict[int, float]:
@@ -309,7 +317,7 @@ def _snooping(J: NDArray[np.float64], e: NDArray[np.float64], threshold: float) 
 
 
 def _rotation_rms(prob: FitProblem, fit: FitOutcome) -> float | None:
-    if prob.full.measurement != "pose":
+    if _measurement(prob.full) != "pose":
         return None
     rot = (fit.residual.reshape(-1, 6)[:, 3:] * prob.sigma[3:]) if prob.mask.all() else None
     return None if rot is None else float(np.sqrt(np.mean(np.sum(rot ** 2, axis=1))))
@@ -341,7 +349,8 @@ def _validation(prob: FitProblem, fit: FitOutcome, held: MeasurementTable) -> di
     (b_rms, b_max), (a_rms, a_max) = stats(before), stats(after)
     # The accuracy estimate of the validation design (optdesign.design_validation): the mean
     # squared error less the noise's share, each point's sum of its coordinates' variances.
-    var = np.sum((prob.sigma[:3] if prob.full.measurement == "pose" else prob.sigma).reshape(-1, 3) ** 2, axis=1)
+    pose = _measurement(prob.full) == "pose"
+    var = np.sum((prob.sigma[:3] if pose else prob.sigma).reshape(-1, prob.dim) ** 2, axis=1)
     seen = np.isfinite(after)
     excess = float(np.mean(after[seen] ** 2 - np.broadcast_to(var, after.shape)[seen]))
     return {"n_poses": int(held.q.shape[0]), "source": held.source, "before_rms_m": b_rms,
@@ -352,8 +361,9 @@ def _validation(prob: FitProblem, fit: FitOutcome, held: MeasurementTable) -> di
 def _nominal_registration(prob: FitProblem) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The nominal robot's best device frame on the fitted data (least squares on the points)."""
     chain = prob.chain(np.zeros(prob.full.n_params))
-    P = chain[:, :3, 3][:, None] if prob.full.measurement == "pose" else chain
-    Y = prob.y[:, :3].reshape(-1, 1, 3) if prob.full.measurement == "pose" else prob.y.reshape(P.shape)
+    pose = _measurement(prob.full) == "pose"
+    P = chain[:, :3, 3][:, None] if pose else chain
+    Y = prob.y[:, :3].reshape(-1, 1, 3) if pose else prob.y.reshape(P.shape)
     seen = np.all(np.isfinite(Y), axis=2)
     return kabsch(P[seen], Y[seen])
 
@@ -407,9 +417,6 @@ def identify(robot: KinematicModel | str | Path, measurements: Any, *, loss: str
     """
     t0 = time.perf_counter()
     model, _ = _load(robot)
-    if not isinstance(getattr(model, "full", model), SerialModel):
-        raise InvalidInputError(f"identify works on serial chains (DH, MDH, URDF robots); {model.name!r} "
-                                f"is a {type(getattr(model, 'full', model)).__name__}.")
     table = _table(model, measurements, "measurements")
     prob = fit_problem(model, table.q, table.y)
     fit = solve_fit(prob, loss=loss, f_scale=float(f_scale))
@@ -419,18 +426,19 @@ def identify(robot: KinematicModel | str | Path, measurements: Any, *, loss: str
     std_all = np.sqrt(np.diag(fit.covariance))
     x = prob.full_params(fit.z)
     R, t = prob.device(fit.z)
-    D = np.eye(4)
-    D[:3, :3], D[:3, 3] = R, t
+    nd, d = prob.n_dev, prob.dim
+    D = np.eye(d + 1)
+    D[:d, :d], D[:d, d] = R, t
     pred = prob.predict_from(prob.chain(x), R, t)
     err = _position_errors(prob, pred, table.y)
     v = err[np.isfinite(err)]
     held = None if validate is None else _validation(prob, fit, _table(model, validate, "validate"))
-    std = std_all[6:]
+    std = std_all[nd:]
     return IdentifyResult(
         robot=model.name, source=table.source, status=fit.status, message=fit.message, loss=loss,
         n_poses=int(table.q.shape[0]), n_coordinates=int(n_res),
-        param_names=prob.names[6:], params=fit.z[6:].copy(), std=std, std_aposteriori=std * factor,
-        full_params=x, device_frame=D, device_std=std_all[:6], noise_factor=factor,
+        param_names=prob.names[nd:], params=fit.z[nd:].copy(), std=std, std_aposteriori=std * factor,
+        full_params=x, device_frame=D, device_std=std_all[:nd], noise_factor=factor,
         geometry=_geometry(prob, x, std, std * factor),
         residual_rms_m=float(np.sqrt(np.mean(v ** 2))), residual_max_m=float(np.max(v)),
         residual_rms_rad=_rotation_rms(prob, fit),
@@ -440,57 +448,3 @@ def identify(robot: KinematicModel | str | Path, measurements: Any, *, loss: str
                       "sqrt(1 - leverage)), the design's noise model; iterative data snooping)"),
         fixed=tuple(_fixed(prob)), validation=held, nfev=fit.nfev,
         elapsed_s=time.perf_counter() - t0, model=model, problem=prob)
-
-
-# -- the printed report ----------------------------------------------------------------------------------
-def _shown(kind: str, v: float | None) -> str:
-    if v is None:
-        return "-"
-    return f"{v * 1e3:.4f}" if kind == "length" else f"{math.degrees(v) * 1e3:.3f}"
-
-
-def format_identify(res: IdentifyResult) -> str:
-    """A readable report: the geometry in mm / mdeg, residuals, outliers, what is fixed."""
-    lines = [f"identify {res.robot!r} from {res.source}: {res.n_poses} poses, {res.n_coordinates} "
-             f"coordinates, loss {res.loss}", f"status: {res.status} ({res.message})", ""]
-    w = max(len(g.name) for g in res.geometry)
-    lines.append(f"  {'value':<{w}}  {'nominal':>12}  {'identified':>12}  {'deviation':>10}  "
-                 f"{'std':>8}  {'std(post)':>9}  unit")
-    for g in res.geometry:
-        unit = "mm" if g.kind == "length" else "mdeg"
-        nom = g.nominal * 1e3 if g.kind == "length" else math.degrees(g.nominal) * 1e3
-        ide = g.identified * 1e3 if g.kind == "length" else math.degrees(g.identified) * 1e3
-        note = "" if g.status == "identified" else f"  ({g.status})"
-        lines.append(f"  {g.name:<{w}}  {nom:12.4f}  {ide:12.4f}  {_shown(g.kind, g.deviation):>10}  "
-                     f"{_shown(g.kind, g.std):>8}  {_shown(g.kind, g.std_aposteriori):>9}  {unit}{note}")
-    D = res.device_frame
-    from scipy.spatial.transform import Rotation
-
-    ypr = np.degrees(Rotation.from_matrix(D[:3, :3]).as_euler("ZYX"))
-    lines += ["", f"  device frame (robot -> device): xyz {np.round(D[:3, 3], 6).tolist()} m, rpy "
-              f"{np.round(ypr[::-1], 6).tolist()} deg",
-              f"  a-posteriori noise / design noise: {res.noise_factor:.3f}",
-              f"  residual: RMS {res.residual_rms_m * 1e3:.4f} mm, max {res.residual_max_m * 1e3:.4f} mm "
-              f"(pose {int(np.argmax(res.pose_residual_m)) + 1})"
-              + ("" if res.residual_rms_rad is None else
-                 f"; orientation RMS {math.degrees(res.residual_rms_rad) * 1e3:.3f} mdeg")]
-    worst = np.argsort(-np.asarray(res.pose_residual_m))[:5]
-    lines.append("  largest per-pose residuals: " + ", ".join(
-        f"pose {i + 1} {res.pose_residual_m[i] * 1e3:.4f} mm" for i in worst) + " (all in --json)")
-    if res.outliers:
-        lines.append(f"  outliers ({res.outlier_test}):")
-        for o in res.outliers:
-            lines.append(f"    pose {o['pose']} (data row {o['row']}) {o['coordinate']}: {o['studentised']:+.1f}")
-    else:
-        lines.append(f"  outliers: none ({res.outlier_test})")
-    if res.fixed:
-        lines.append("  fixed at nominal (not identifiable apart from the others):")
-        lines += [f"    {f}" for f in res.fixed]
-    if res.validation:
-        v = res.validation
-        lines.append(f"  held-out ({v['n_poses']} poses, {v['source']}): before RMS {v['before_rms_m'] * 1e3:.4f} "
-                     f"mm, max {v['before_max_m'] * 1e3:.4f} mm; after RMS {v['after_rms_m'] * 1e3:.4f} mm, "
-                     f"max {v['after_max_m'] * 1e3:.4f} mm; accuracy (the noise's share removed) RMS "
-                     f"{v['accuracy_rms_m'] * 1e3:.4f} mm")
-    lines.append(f"  time: {res.elapsed_s:.3f} s, {res.nfev} evaluations")
-    return "\n".join(lines)

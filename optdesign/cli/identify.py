@@ -38,6 +38,9 @@ def run(args: argparse.Namespace) -> int:
 
     model = robot_from_args(args)
     if args.out:
+        from .._calibrated_file import check_writable_kind
+
+        check_writable_kind(model)
         check_output_path(args.out)  # before the fit: a path that cannot be written fails at once
     res = identify(model, Path(args.measurements), loss=args.loss, f_scale=args.f_scale,
                    validate=None if args.validate is None else Path(args.validate),

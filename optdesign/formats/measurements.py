@@ -5,7 +5,8 @@ per measured point. The joint columns are those of a plan CSV (the robot's joint
 ``q1..qn``, radians, or all of them ending in ``_deg``, degrees); the measured columns are
 
 ``x_m, y_m, z_m``
-    The measured position of a marker (or of the tool frame), metres, in the device's frame.
+    The measured position of a marker (or of the tool frame), metres, in the device's frame;
+    ``x_m, y_m`` for a planar chain (its plane's coordinates).
 ``marker``
     Which marker a row measures, 1..k (a robot with several markers; default 1). Rows with the
     same joint values are one pose; a marker not seen at a pose simply has no row.
@@ -110,8 +111,8 @@ def parse_measurements(header: list[str], rows: list[list[str]], joint_names: Se
         The CSV's header and data rows (strings).
     joint_names : sequence of str
         The robot's joint names (the order of ``q``).
-    kind : {"position", "pose"}
-        What the robot's measurement is.
+    kind : {"position", "pose", "planar"}
+        What the robot's measurement is (``planar``: the (x, y) of a planar chain's end).
     n_markers : int
         Markers of a position measurement (1 for a pose).
     where : str
@@ -138,7 +139,11 @@ def parse_measurements(header: list[str], rows: list[list[str]], joint_names: Se
     if not rows:
         raise InvalidInputError(f"Measurement file {where} has no data rows.")
     jidx, deg = _joint_columns(header, joint_names, where)
-    missing = [c for c in POSITION_COLUMNS if c not in header]
+    pos = POSITION_COLUMNS[:2] if kind == "planar" else POSITION_COLUMNS
+    if kind == "planar" and "z_m" in header:
+        raise InvalidInputError(f"Measurement file {where}: a planar chain measures x_m, y_m in its plane; "
+                                "it has no z_m column.")
+    missing = [c for c in pos if c not in header]
     if missing:
         raise InvalidInputError(f"Measurement file {where}: missing measured column(s) {', '.join(missing)} "
                                 "(the measured position, metres).")
@@ -164,9 +169,10 @@ def parse_measurements(header: list[str], rows: list[list[str]], joint_names: Se
     rank[order] = np.arange(order.size)
     row_pose = rank[np.asarray(inverse).reshape(-1)]
     m = order.size
-    cols = list(POSITION_COLUMNS) + (list(ROTATION_COLUMNS) if kind == "pose" else [])
+    cols = list(pos) + (list(ROTATION_COLUMNS) if kind == "pose" else [])
     vals = data[:, [header.index(c) for c in cols]]
-    width = 3 * n_markers if kind != "pose" else 6
+    d = len(pos)
+    width = d * n_markers if kind != "pose" else 6
     y = np.full((m, width), np.nan)
     seen = np.zeros((m, max(n_markers, 1)), dtype=bool)
     for i, (k, j) in enumerate(zip(row_pose, marker)):
@@ -177,7 +183,7 @@ def parse_measurements(header: list[str], rows: list[list[str]], joint_names: Se
         if kind == "pose":
             y[k] = vals[i]
         else:
-            y[k, 3 * j:3 * j + 3] = vals[i]
+            y[k, d * j:d * j + d] = vals[i]
     return MeasurementTable(q=q_rows[np.sort(first)], y=y, row_pose=row_pose.astype(np.int64),
                             source=where)
 
@@ -236,11 +242,12 @@ def measurements_csv(joint_names: Sequence[str], q: Any, y: Any, kind: str = "po
     if source:
         buf.write(f"# source: {source}\n")
     w = csv.writer(buf, lineterminator="\n")
-    k = 1 if kind == "pose" else ya.shape[1] // 3
-    cols = list(POSITION_COLUMNS) + (list(ROTATION_COLUMNS) if kind == "pose" else [])
+    d = 2 if kind == "planar" else 3
+    k = 1 if kind == "pose" else ya.shape[1] // d
+    cols = list(POSITION_COLUMNS[:d]) + (list(ROTATION_COLUMNS) if kind == "pose" else [])
     w.writerow(list(joint_names) + (["marker"] if k > 1 else []) + cols)
     for qi, yi in zip(qa, ya):
-        blocks = [yi] if kind == "pose" else [yi[3 * j:3 * j + 3] for j in range(k)]
+        blocks = [yi] if kind == "pose" else [yi[d * j:d * j + d] for j in range(k)]
         for j, b in enumerate(blocks):
             if np.all(np.isfinite(b)):
                 w.writerow([repr(float(v)) for v in qi] + ([str(j + 1)] if k > 1 else [])

@@ -33,7 +33,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("facades", ("", "_design", "_augment", "_fewest", "_select", "_select_blocks", "_evaluate", "_certified_bounds", "simulate",
                  "_stations", "_plot_numbers", "_plot_scene",
                  "plot", "ordering", "target", "_identify_fit", "identify", "_calibrated_file", "compensate",
-                 "_synthetic_measurements", "_validation_design")),
+                 "_synthetic_measurements", "_validation_design", "_identify_report")),
     ("entry points", ("cli", "bench", "__main__")),
 )
 

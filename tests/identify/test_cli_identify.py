@@ -170,7 +170,7 @@ def test_api_bad_input_raises_invalid_input_error(tmp_path):
         optdesign.identify("ur5", meas, loss="l3")
     with pytest.raises(optdesign.InvalidInputError, match="does not exist"):
         optdesign.identify("ur5", tmp_path / "nowhere.csv")
-    with pytest.raises(optdesign.InvalidInputError, match="serial chains"):
+    with pytest.raises(optdesign.InvalidInputError, match="coincide"):   # one pose 20 times
         optdesign.identify("paper-6dof", (np.zeros((20, 6)), np.zeros((20, 2))))
 
 
