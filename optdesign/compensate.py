@@ -34,6 +34,9 @@ __all__ = ["compensate", "CompensateResult", "read_targets", "nominal_of"]
 #: Joint step of the central differences (rad or m).
 _H = 1e-7
 
+#: A Cartesian target left further than this after the Newton steps is out of reach (m).
+REACH_TOL_M = 1e-6
+
 
 @dataclass(frozen=True, eq=False)
 class CompensateResult:
@@ -174,8 +177,12 @@ def nominal_of(calibrated: str | Path) -> KinematicModel:
     return load_robot(ref if ref.is_file() else tab["nominal"])
 
 
-def read_targets(model: KinematicModel, path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-    """Targets from a CSV: the nominal joint columns, optionally ``x_m, y_m, z_m`` (Cartesian targets)."""
+def read_targets(model: KinematicModel, path: str | Path,
+                 robots: tuple[str, ...] = ()) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """Targets from a CSV: the nominal joint columns, optionally ``x_m, y_m, z_m`` (Cartesian targets).
+
+    A ``# robot:`` line naming none of ``robots`` (default the model's name) is refused.
+    """
     from .formats.measurements import POSITION_COLUMNS, _joint_columns, _numbers
     from .formats.plan_formats import _csv_rows, read_plan_text
     from .errors import PlanError
@@ -184,9 +191,12 @@ def read_targets(model: KinematicModel, path: str | Path) -> tuple[NDArray[np.fl
     if not Path(path).is_file():
         raise InvalidInputError(f"Targets file {path} does not exist.")
     try:
-        _, rows = _csv_rows(read_plan_text(path), where)
+        meta, rows = _csv_rows(read_plan_text(path), where)
     except PlanError as e:
         raise InvalidInputError(str(e).replace("Plan file", "Targets file")) from None
+    other = meta.get("robot")
+    if other and other not in (robots or (model.name,)):
+        raise InvalidInputError(f"Targets file {where} is of robot {other!r}, not {model.name!r}.")
     header = [h.strip() for h in rows[0]]
     other = [h for h in header if h in ("marker", "rx_rad", "ry_rad", "rz_rad")]
     if other:
@@ -233,6 +243,12 @@ def compensate(calibrated: KinematicModel | str | Path, targets: Any, *, nominal
     Returns
     -------
     CompensateResult
+
+    Raises
+    ------
+    InvalidInputError
+        Bad targets (unknown or missing columns, non-finite values, another robot's file), or
+        Cartesian targets the calibrated robot does not reach (out of reach).
     """
     from .io import load_robot
 
@@ -247,7 +263,7 @@ def compensate(calibrated: KinematicModel | str | Path, targets: Any, *, nominal
         raise InvalidInputError(f"compensate: the nominal robot's joints {list(nom.joint_names)} are not "
                                 f"the calibrated robot's {list(cal.joint_names)}.")
     if isinstance(targets, (str, Path)):
-        q_nom, xyz = read_targets(cal, targets)
+        q_nom, xyz = read_targets(cal, targets, (cal.name, nom.name))
     else:
         q_nom, xyz = _floats(targets, "targets"), None
     if positions is not None:
@@ -265,6 +281,12 @@ def compensate(calibrated: KinematicModel | str | Path, targets: Any, *, nominal
         target[:, :3] = xyz
     q, r, it = _newton(cal, q_nom, target, marker - 1, float(tol), int(max_iter))
     err = np.linalg.norm(r[:, :3], axis=1)
+    far = np.flatnonzero(~(err <= REACH_TOL_M))   # NaN too
+    if xyz is not None and far.size:
+        raise InvalidInputError(
+            f"compensate: {far.size} of {q.shape[0]} Cartesian targets are out of reach of the calibrated "
+            f"robot from their joint values (first: target {far[0] + 1}, {err[far[0]]:.3g} m away after "
+            f"{it} Newton steps).")
     err_rad = np.linalg.norm(r[:, 3:], axis=1) if r.shape[1] > 3 else None
     ok = int(np.sum(np.max(np.abs(r), axis=1) <= tol))
     return CompensateResult(q=q, q_nominal=q_nom, targets=target[:, :3] if r.shape[1] == 3 else target,
