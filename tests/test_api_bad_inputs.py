@@ -44,6 +44,8 @@ def _baselines() -> dict:
         "list_examples": ((), {}),
         "identify": (("ur5", "ur5-measured"), {}),
         "compensate": ((optdesign.load_example("ur5"), np.zeros((3, 6))), {"nominal": "ur5"}),
+        "design_validation": (("paper-2dof", 2, optdesign.load_example("paper-2dof").random_poses(6, 0)),
+                              {"n_candidates": 40}),
         "Plan": ((np.zeros((3, 2)),), {}),
         "PlanarModel": (([0.3, 0.2], [-1, -1], [1, 1], 1e-4), {}),
     }
