@@ -152,7 +152,7 @@ def _features(model: KinematicModel, cand: NDArray[np.float64], cov: NDArray[np.
     JS = np.einsum("irp,irs,isq->ipq", Kc, S, Kc) * k        # Kc^T S Kc = L^T J^T S J L / (k t)
     noise = (4.0 * np.einsum("ipp->i", JS) + 2.0 * np.einsum("irs,isr->i", S, S)) / k ** 2
     G[np.diag_indices_from(G)] += noise
-    b = a * 1.0 + 2.0 * np.einsum("irp,pq,irq->i", Kc, Wt, Kc)
+    b = a + 2.0 * np.einsum("irp,pq,irq->i", Kc, Wt, Kc)        # the task's trace is 1
     return _Features(G=G, b=b, const=1.0 + 2.0 * float(np.sum(Wt * Wt)), scale=t * t)
 
 
