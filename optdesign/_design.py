@@ -97,7 +97,9 @@ def finish(problem: Problem, res: Result) -> Result:
     """The one post-processing of every method's result (scipy's post-process, cvxpy's invert).
 
     1. The measuring cell: a violating plan is repaired or dropped (:func:`enforce_cell`);
-       a result without a usable plan (``infeasible``) carries none.
+       a result without a usable plan (``infeasible``) carries none. With several tracker
+       stations, each pose then takes the station that serves the criterion best among
+       those that see it (:func:`with_stations`).
     2. The bounds of this problem (:func:`optdesign._certified_bounds.report_bounds`, the
        same function :func:`optdesign.evaluate` uses): proven, and in a cell the estimate
        over the feasible poses beside the proven box bound.
@@ -115,6 +117,7 @@ def finish(problem: Problem, res: Result) -> Result:
         res = replace(res, plan=None, evaluation=None)   # infeasible: no plan, by one rule
     if res.plan is None:
         return res
+    res = with_stations(problem, res)
     model, crit = problem.model, problem.criterion
     q = res.plan.q
     # A bound over the user's candidate poses is this problem's only: not remembered for
@@ -139,6 +142,24 @@ def finish(problem: Problem, res: Result) -> Result:
         method, message = "auto", f"{message} (auto ran {res.method}: the plan is chosen among the given poses)"
     return replace(res, evaluation=ev, bounds=bounds, info=info, status=status, message=message,
                    method=method)
+
+
+def with_stations(problem: Problem, res: Result) -> Result:
+    """``res`` with its plan's tracker stations chosen, for a model with several stations.
+
+    The discrete part of the design: given the poses, each pose's station by coordinate
+    ascent on the criterion (:func:`optdesign._station_choice.choose_stations`, started from
+    the plan's own stations when a method chose them, e.g. the candidate methods'
+    (pose, station) pairs), among the stations the cell lets see it.
+    """
+    from ._station_choice import choose_stations, station_count
+
+    model = problem.model
+    if station_count(model) < 2 or res.plan is None:
+        return res
+    s = choose_stations(model, res.plan.q, problem.criterion, problem.prior, start=res.plan.stations)
+    info = dict(res.info, stations_chosen=True)
+    return replace(res, plan=res.plan.replace(stations=s), info=info)
 
 
 def _status(problem: Problem, res: Result, ev: Any, bounds: Any, box: Any) -> tuple[str, str]:

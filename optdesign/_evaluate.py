@@ -91,11 +91,22 @@ def with_cell(model: Any, ev: Evaluation) -> Evaluation:
     """``ev`` with the exact cell check of its poses, when the robot has a measuring cell.
 
     A user's cell object that offers only ``feasible`` (no ``violations``) is not reported.
+    With several tracker stations each pose is checked from its station (``ev.stations``),
+    and the per-station report is added (:func:`optdesign._stations.station_report`).
     """
-    if not hasattr(model.cell, "violations"):
-        return ev
     from dataclasses import replace
 
-    from .cell import cell_report
+    if getattr(model, "noise_model", None) is not None:
+        from ._stations import station_report
 
+        ev = replace(ev, station_report=station_report(model, ev.q, ev.stations))
+    if not hasattr(model.cell, "violations"):
+        return ev
+    from .cell import cell_report
+    from .cell.report import CellReport
+
+    if ev.stations is not None:
+        from ._station_choice import violations_at
+
+        return replace(ev, cell=CellReport(violations_at(model, ev.q, ev.stations)))
     return replace(ev, cell=cell_report(model, ev.q))

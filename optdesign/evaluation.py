@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 from . import criteria as C
 from ._validation import readonly
-from .errors import InvalidInputError, NotIdentifiableError
+from .errors import InvalidInputError, NotIdentifiableError, PlanError
 from .models import KinematicModel
 from .models.base import poses_needed
 from .plan import Plan
@@ -67,6 +67,14 @@ class Evaluation:
         In a measuring cell, the proven bound over the joint box (the cell ignored): the
         efficiencies against it (``box_d_efficiency``, ...) are true lower estimates of the
         plan's quality, while ``bounds`` is then the estimate over the cell's feasible poses.
+    stations : tuple of int or None
+        With several tracker stations: the station (0-based) each pose was evaluated from.
+    station_rule : str or None
+        ``"plan"`` (the plan names its stations) or ``"nearest"`` (it names none: each pose
+        from its nearest station); None with one station or none.
+    station_report : list of dict or None
+        Per station: poses, feasible fraction, contribution to log det
+        (:func:`optdesign._stations.station_report`), filled by :func:`optdesign.evaluate`.
     """
 
     robot: str
@@ -89,6 +97,9 @@ class Evaluation:
     task_rms_m: float | None = None
     cell: Any = None
     box_bounds: C.Bounds | None = None
+    stations: tuple[int, ...] | None = None
+    station_rule: str | None = None
+    station_report: Any = None
 
     @property
     def box_d_efficiency(self) -> float | None:
@@ -153,6 +164,9 @@ class Evaluation:
             "task_rms_m": self.task_rms_m,
             "i_efficiency": self.i_efficiency,
             **({} if self.cell is None else self.cell.to_dict()),
+            **({} if self.stations is None else {
+                "station": [int(v) + 1 for v in self.stations], "station_rule": self.station_rule}),
+            **({} if self.station_report is None else {"stations": self.station_report}),
         }
 
 
@@ -267,7 +281,9 @@ def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
         raise NotIdentifiableError(
             f"A plan of {m} pose(s) gives {m * model.n_meas} measurements for {p} parameters of "
             f"{model.name!r}: at least {poses_needed(model)} poses are needed.")
-    M = C.information_matrix(finite_blocks(model.weighted_jacobian(q), model.name, where))
+    stations, rule = plan_stations(model, plan, q, where)
+    B = model.weighted_jacobian(q) if stations is None else model.weighted_jacobian(q, stations)
+    M = C.information_matrix(finite_blocks(B, model.name, where))
     if prior is not None:
         M = M + prior.information
     cov = C.covariance(M, model.param_names)
@@ -297,7 +313,31 @@ def evaluate(model: KinematicModel, plan: Plan | NDArray[np.float64],
         prior_std=None if prior is None else prior.std,
         prior_source=None if prior is None else prior.source,
         task_rms_m=None if task is None else float(np.sqrt(task.value(M, scales))),
+        stations=None if stations is None else tuple(int(v) for v in stations),
+        station_rule=rule,
     )
+
+
+def plan_stations(model: KinematicModel, plan: Any, q: NDArray[np.float64],
+                  where: str = "evaluate") -> tuple[NDArray[np.int64] | None, str | None]:
+    """The station of each pose and where it comes from: the plan's (``"plan"``), or each pose's
+    nearest (``"nearest"``, a plan that names none); (None, None) with fewer than 2 stations.
+
+    A plan naming stations for a robot with one station or none is refused (one line).
+    """
+    noise = model.noise_model
+    given = getattr(plan, "stations", None)
+    S = 0 if noise is None else int(noise.n_stations)
+    if S < 2:
+        if given is not None and any(int(v) != 0 for v in given):
+            raise PlanError(f"The plan given to {where} names tracker stations; robot {model.name!r} "
+                            f"has {'one station' if S == 1 else 'no tracker noise model'}.")
+        return None, None
+    if given is not None:
+        return noise.check_stations(given, q.shape[0], f"the plan given to {where}"), "plan"
+    npos = model._position_count()
+    pts = np.asarray(model.measure(q), dtype=float)[:, :npos].reshape(q.shape[0], -1, 3)
+    return np.asarray(noise.assign(pts), dtype=np.int64), "nearest"
 
 
 def position_rows(model: KinematicModel) -> tuple[NDArray[np.int64], int]:
@@ -376,6 +416,9 @@ def format_evaluation(ev: Evaluation, title: str | None = None) -> str:
     lines.append(f"  condition number:     {ev.condition_number:.4g}")
     if ev.eq4_residual is not None:
         lines.append(f"  eq. (4) residual:     {ev.eq4_residual:.3e}")
+    if ev.station_rule is not None:
+        lines.append("  tracker stations:     " + ("the plan's (its station column)" if ev.station_rule == "plan"
+                                                   else "each pose from its nearest (the plan names none)"))
     if ev.task_rms_m is not None:
         lines.append(f"  RMS task error:       {ev.task_rms_m * 1e3:.4g} mm (sqrt of the I-criterion)")
     if ev.i_efficiency is not None:

@@ -41,12 +41,17 @@ class Plan:
         Name of the robot the plan is for ("" if unknown).
     source : str
         Where the plan came from (a method name, a file, ...).
+    stations : sequence of int, optional
+        The tracker station measuring each pose (0-based, one per pose), for a robot with
+        several stations (``[[constraints.tracker]]``); None: each pose from its nearest
+        station. Plan files write it as a ``station`` column counted from 1.
     """
 
     q: NDArray[np.float64]
     joint_names: tuple[str, ...] = field(default=())
     robot: str = ""
     source: str = ""
+    stations: Any = None
 
     def __post_init__(self) -> None:
         if np.iscomplexobj(self.q):  # a float cast would keep the real part with only a warning
@@ -79,6 +84,8 @@ class Plan:
             raise PlanError(f"A plan's joint names must be distinct; {', '.join(dup)} appears twice or more.")
         object.__setattr__(self, "q", readonly(q))
         object.__setattr__(self, "joint_names", names)
+        if self.stations is not None:
+            object.__setattr__(self, "stations", _stations(self.stations, q.shape[0]))
 
     @property
     def n_poses(self) -> int:
@@ -92,7 +99,8 @@ class Plan:
 
     def replace(self, **changes: Any) -> "Plan":
         """A copy with some fields changed."""
-        kw = dict(q=self.q, joint_names=self.joint_names, robot=self.robot, source=self.source)
+        kw = dict(q=self.q, joint_names=self.joint_names, robot=self.robot, source=self.source,
+                  stations=self.stations)
         kw.update(changes)
         return Plan(**kw)
 
@@ -190,9 +198,13 @@ class Plan:
         return _written(write_yaml(self), path)
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict: ``robot``, ``source``, ``joint_names``, ``q`` (radians)."""
-        return {"robot": self.robot, "source": self.source,
-                "joint_names": list(self.joint_names), "q": self.q.tolist()}
+        """A JSON-ready dict: ``robot``, ``source``, ``joint_names``, ``q`` (radians), and
+        ``station`` (counted from 1) when the plan names its tracker stations."""
+        d = {"robot": self.robot, "source": self.source,
+             "joint_names": list(self.joint_names), "q": self.q.tolist()}
+        if self.stations is not None:
+            d["station"] = [int(s) + 1 for s in self.stations]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str = "plan") -> "Plan":
@@ -221,6 +233,22 @@ class Plan:
         from .formats.plan_formats import read_plan
 
         return read_plan(path, cls, "yaml")
+
+
+def _stations(val: Any, m: int) -> tuple[int, ...]:
+    """A plan's stations as m non-negative ints (0-based), or one line naming what is wrong."""
+    try:
+        raw = np.asarray(val)
+        arr = np.array(raw, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise PlanError("A plan's stations must be whole numbers, one per pose.") from None
+    if arr.size != m:
+        raise PlanError(f"A plan of {m} poses needs {m} stations; got {arr.size}.")
+    bad = ~np.isfinite(arr) | (arr < 0) | (arr != np.round(arr))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise PlanError(f"A plan's stations must be whole numbers >= 0 (0-based); pose {k + 1} has {arr[k]!r}.")
+    return tuple(int(v) for v in arr)
 
 
 def _written(text: str, path: str | Path | None) -> str:

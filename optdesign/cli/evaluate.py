@@ -20,18 +20,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from .._evaluate import evaluate  # the facade: a certified bound and the cell check
     from ..evaluation import format_evaluation
-    from .._stations import format_station_report, station_report
+    from .._stations import format_station_report
     from ..io import load_plan
 
     model = robot_from_args(args)
     ev = evaluate(model, load_plan(args.plan))
-    stations = station_report(model, ev.q)
     if args.json:
-        d = ev.to_dict()           # with feasible / violations when the robot has a cell
-        print_json(d if stations is None else {**d, "stations": stations})
+        print_json(ev.to_dict())   # with feasible / violations and the stations when there are some
     else:
         print(format_evaluation(ev))
-        for line in format_station_report(stations):
+        for line in format_station_report(ev.station_report):
             print(line)            # with a tracker noise model: poses and log det share per station
         for line in ([] if ev.cell is None else ev.cell.lines()):
             print(line)            # per pose, each violated constraint and by how much

@@ -7,7 +7,9 @@ they are given (``make``), so the Plan value type can delegate its ``to_csv`` an
 ``from_csv`` here without an import cycle.
 
 CSV layout: optional ``# key: value`` metadata lines (``robot``, ``source``), then a
-header of joint names, then one row per pose, radians. A header whose names all end in
+header of joint names, then one row per pose, radians. A last ``station`` column (whole
+numbers from 1) names the tracker station measuring each pose, for robots with several
+stations; a plan without it is measured from each pose's nearest station. A header whose names all end in
 ``_deg`` means degrees (written with ``degrees=True``, rounded to 1e-9 deg so that
 -pi/2 + 1e-13 is written -90.0, not -90.00000000000593). A measurement file
 (:mod:`optdesign.formats.measurements`) reads as the plan of its measured poses.
@@ -74,9 +76,16 @@ def read_plan_text(path: str | Path) -> str:
     return read_text_capped(path, "MAX_PLAN_FILE_BYTES", f"plan file {path}", "load_plan", PlanError)
 
 
-def build(make: Make[P], q: Any, names: Any, where: str, meta: dict[str, str]) -> P:
+#: The plan column naming each pose's tracker station (from 1).
+STATION_COLUMN = "station"
+
+
+def build(make: Make[P], q: Any, names: Any, where: str, meta: dict[str, str], stations: Any = None) -> P:
     try:
-        return make(q, names, robot=meta.get("robot", ""), source=meta.get("source", where))
+        if stations is None:  # a user's make (a Plan-like class) need not know stations
+            return make(q, names, robot=meta.get("robot", ""), source=meta.get("source", where))
+        return make(q, names, robot=meta.get("robot", ""), source=meta.get("source", where),
+                    stations=stations)
     except PlanError as e:
         raise PlanError(f"Plan file {where}: {e}") from None
 
@@ -95,10 +104,12 @@ def write_csv(plan: PlanLike, degrees: bool = False, plain: bool = False) -> str
     if plan.source and not plain:
         buf.write(f"# source: {plan.source}\n")
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow([f"{n}_deg" for n in plan.joint_names] if degrees else plan.joint_names)
+    st = getattr(plan, "stations", None)
+    head = [f"{n}_deg" for n in plan.joint_names] if degrees else list(plan.joint_names)
+    w.writerow(head + ([STATION_COLUMN] if st is not None else []))
     vals = _degrees(plan.q) if degrees else plan.q
-    for row in vals:
-        w.writerow([repr(float(v)) for v in row])
+    for k, row in enumerate(vals):
+        w.writerow([repr(float(v)) for v in row] + ([str(int(st[k]) + 1)] if st is not None else []))
     return buf.getvalue()
 
 
@@ -145,8 +156,12 @@ def read_csv(text: str, where: str, make: Make[P]) -> P:
     if all(_is_number(h) for h in header):
         raise PlanError(f"Plan file {where} must start with a header of joint names; "
                         f"its first line is numbers.")
+    body = rows[1:]
+    stations = None
+    if STATION_COLUMN in header:
+        header, body, stations = _station_column(header, body, where)
     # A measurement file is a plan too: its joint columns, one row per measured pose.
-    header, body = plan_rows(header, rows[1:])
+    header, body = plan_rows(header, body)
     data = []
     for i, r in enumerate(body, start=2):
         if len(r) != len(header):
@@ -164,7 +179,23 @@ def read_csv(text: str, where: str, make: Make[P]) -> P:
         q = np.radians(q)
     elif any(h.endswith("_deg") for h in header):
         raise PlanError(f"Plan file {where} mixes degree (_deg) and radian columns.")
-    return build(make, q, tuple(header), where, meta)
+    return build(make, q, tuple(header), where, meta, stations)
+
+
+def _station_column(header: list[str], body: list[list[str]], where: str
+                    ) -> tuple[list[str], list[list[str]], list[int]]:
+    """The header and rows without the ``station`` column, and the stations (0-based)."""
+    c = header.index(STATION_COLUMN)
+    stations = []
+    for i, r in enumerate(body, start=1):
+        if len(r) != len(header):
+            raise PlanError(f"Plan file {where}, data row {i}: {len(r)} values for {len(header)} columns.")
+        v = r[c].strip()
+        if not v.isdigit() or int(v) < 1:
+            raise PlanError(f"Plan file {where}, data row {i}: station {v!r} must be a whole number from 1.")
+        stations.append(int(v) - 1)
+    keep = [i for i in range(len(header)) if i != c]
+    return [header[i] for i in keep], [[r[i] for i in keep] for r in body], stations
 
 
 # -- JSON --------------------------------------------------------------------------------------------
@@ -175,6 +206,9 @@ def plan_to_dict(plan: PlanLike, degrees: bool = False) -> dict[str, Any]:
         d["q_deg"] = _degrees(plan.q).tolist()
     else:
         d["q"] = np.asarray(plan.q).tolist()
+    st = getattr(plan, "stations", None)
+    if st is not None:
+        d[STATION_COLUMN] = [int(v) + 1 for v in st]
     return d
 
 
@@ -189,9 +223,16 @@ def plan_from_dict(d: dict[str, Any], where: str, make: Make[P]) -> P:
             raise PlanError(f"{where}: 'q_deg' must be a list of lists of numbers.") from None
     else:
         raise PlanError(f"{where}: a JSON plan needs a 'q' key (radians) or 'q_deg'.")
+    kw: dict[str, Any] = {}
+    if d.get(STATION_COLUMN) is not None:
+        st = d[STATION_COLUMN]
+        if not isinstance(st, list) or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 1
+                                               for v in st):
+            raise PlanError(f"{where}: '{STATION_COLUMN}' must be a list of whole numbers from 1.")
+        kw["stations"] = [v - 1 for v in st]
     try:
         return make(q, d.get("joint_names", ()), robot=str(d.get("robot", "")),
-                    source=str(d.get("source", where)))
+                    source=str(d.get("source", where)), **kw)
     except PlanError as e:
         raise PlanError(f"{where}: {e}") from None
 

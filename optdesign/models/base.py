@@ -220,16 +220,18 @@ class KinematicModel(ABC):
         """Measured position rows (the first ones; orientation rows ``rx, ry, rz`` follow)."""
         return sum(1 for n in self.meas_names if n not in ("rx", "ry", "rz"))
 
-    def whitening(self, q: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    def whitening(self, q: NDArray[np.float64], stations: Any = None) -> NDArray[np.float64] | None:
         """``R_k^{-1/2}`` (m, r, r) of each pose's measurement noise, or None for the constant
-        per-row ``noise_std`` (whose whitening is the diagonal ``1 / noise_std``)."""
+        per-row ``noise_std`` (whose whitening is the diagonal ``1 / noise_std``); ``stations``
+        (0-based, one per pose) names the tracker station of each pose (default the nearest)."""
         noise = self.noise_model
         if noise is None:
             return None
         y = np.asarray(self.measure(np.atleast_2d(np.asarray(q, dtype=float))), dtype=float)
         m, r = y.shape
         npos = self._position_count()
-        Wp = noise.point_whitening(y[:, :npos].reshape(m, npos // 3, 3))
+        pts = y[:, :npos].reshape(m, npos // 3, 3)
+        Wp = noise.point_whitening(pts, noise.assign(pts, stations))
         W = np.zeros((m, r, r))
         for j in range(npos // 3):
             W[:, 3 * j:3 * j + 3, 3 * j:3 * j + 3] = Wp[:, j]
@@ -238,16 +240,19 @@ class KinematicModel(ABC):
             W[:, i, i] = 1.0 / sig[i]
         return W
 
-    def weighted_jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+    def weighted_jacobian(self, q: NDArray[np.float64], stations: Any = None) -> NDArray[np.float64]:
         """Jacobian whitened by each pose's noise: (m, r, p).
 
         ``sum_k Jw_k^T Jw_k`` is the Fisher information matrix of the parameters. With the
         constant per-row noise each row is divided by its std; with a pose-dependent noise
-        model (:attr:`noise_model`) each pose's block is ``R_k^{-1/2} J_k``.
+        model (:attr:`noise_model`) each pose's block is ``R_k^{-1/2} J_k``, seen from the
+        tracker station ``stations`` names for it (0-based, one per pose; default the nearest).
         """
-        W = self.whitening(q)
+        W = self.whitening(q, stations)
         if W is None:
             return self.jacobian(q) / self.noise_std[None, :, None]
+        if stations is not None and getattr(self.noise_model, "n_station_params", 0):
+            return np.matmul(W, self.jacobian(q, stations=stations))  # type: ignore[call-arg]
         return np.matmul(W, self.jacobian(q))
 
     def symbolic_nominal_measure(self, q: Any) -> Any:

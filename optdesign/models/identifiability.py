@@ -349,11 +349,17 @@ class BaseParameterModel(KinematicModel):
         return self.report.combination @ np.asarray(full_params, dtype=float).reshape(-1)
 
     # -- kinematics ------------------------------------------------------------------------------
-    def measure(self, q: NDArray[np.float64], params: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        return self.full.measure(q, None if params is None else self.full_params(params))
+    def measure(self, q: NDArray[np.float64], params: NDArray[np.float64] | None = None,
+                stations: Any = None) -> NDArray[np.float64]:
+        full = None if params is None else self.full_params(params)
+        if stations is None:
+            return self.full.measure(q, full)
+        return self.full.measure(q, full, stations=stations)  # type: ignore[call-arg]
 
-    def jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        return self.full.jacobian(q)[:, :, self._idx]
+    def jacobian(self, q: NDArray[np.float64], stations: Any = None) -> NDArray[np.float64]:
+        if stations is None:
+            return self.full.jacobian(q)[:, :, self._idx]
+        return self.full.jacobian(q, stations=stations)[:, :, self._idx]  # type: ignore[call-arg]
 
     def symbolic_jacobian(self, q: Any) -> Any:
         return self.full.symbolic_jacobian(q)[:, [int(j) for j in self._idx]]

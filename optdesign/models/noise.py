@@ -99,16 +99,43 @@ class TrackerNoise:
                      RANGE_EPS_M))
 
     # -- numpy ---------------------------------------------------------------------------------------
-    def assign(self, points: NDArray[np.float64]) -> NDArray[np.int64]:
-        """The station measuring each pose (m,): the one nearest to its first marker (points (m, k, 3)).
+    def assign(self, points: NDArray[np.float64], stations: Any = None) -> NDArray[np.int64]:
+        """The station measuring each pose (m,): ``stations`` (0-based, one per pose) when
+        given, else the one nearest to its first marker (points (m, k, 3)).
 
-        A function of the pose, so that every method, bound and simulation sees the same
-        measurement; the nearest station is the one with the smallest noise, both stds growing
-        with range.
+        The nearest station is the rule of a plan that names none: a function of the pose,
+        so that every method, bound and simulation sees the same measurement (the nearest is
+        the one with the smallest noise, both stds growing with range). A design chooses
+        each pose's station (:func:`optdesign._stations.choose_stations`) and its plan
+        carries them.
         """
+        if stations is not None:
+            return self.check_stations(stations, np.asarray(points).shape[0])
         x = np.asarray(points, dtype=float)[:, 0, :]
         d2 = np.sum((x[:, None, :] - self.stations[None, :, :]) ** 2, axis=2)
         return np.argmin(d2, axis=1)
+
+    def check_stations(self, stations: Any, m: int, where: str = "the plan") -> NDArray[np.int64]:
+        """``stations`` as m 0-based station indices, or one line naming what is wrong."""
+        from ..errors import PlanError
+
+        try:
+            raw = np.asarray(stations)
+            s = np.array(raw, dtype=np.int64).reshape(-1)
+        except (TypeError, ValueError):
+            raise PlanError(f"The stations of {where} must be whole numbers.") from None
+        if raw.size and not np.array_equal(s, np.asarray(raw, dtype=float).reshape(-1)):
+            raise PlanError(f"The stations of {where} must be whole numbers; got {raw.reshape(-1)[:3].tolist()}.")
+        if s.size == 1 and m != 1:
+            s = np.full(m, int(s[0]))
+        if s.size != m:
+            raise PlanError(f"{where[:1].upper() + where[1:]} has {m} poses but {s.size} stations.")
+        bad = (s < 0) | (s >= self.n_stations)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise PlanError(f"Pose {k + 1} of {where} names station {int(s[k]) + 1}; the robot has "
+                            f"{self.n_stations} tracker station(s) (1 to {self.n_stations}).")
+        return s
 
     def stds(self, points: NDArray[np.float64], station: Any = 0
              ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -156,14 +183,14 @@ class TrackerNoise:
                 for k in range(1, self.n_stations) for c in ("dx", "dy", "dz", "drx", "dry", "drz")]
 
     def station_errors(self, points: NDArray[np.float64], nominal: NDArray[np.float64],
-                       e: NDArray[np.float64]) -> NDArray[np.float64]:
+                       e: NDArray[np.float64], stations: Any = None) -> NDArray[np.float64]:
         """Points (m, k, 3) as seen from stations whose frames moved by the small twists ``e``.
 
         A station k moved by (dt, dw) reports ``x - dt - dw x (x - t_k)`` (the first-order
         rigid motion, which is all the Jacobian uses); the station is the one :meth:`assign`
-        gives the nominal points.
+        gives the nominal points (``stations``, or the nearest).
         """
-        s = self.assign(nominal)
+        s = self.assign(nominal, stations)
         out = np.array(points, dtype=float)
         for k in range(1, self.n_stations):
             on = s == k
@@ -171,10 +198,11 @@ class TrackerNoise:
             out[on] = points[on] - dt - np.cross(dw, points[on] - self.stations[k])
         return out
 
-    def station_columns(self, nominal: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Jacobian columns (m, 3k, 6 (S - 1)) of the station frame parameters at nominal points (m, k, 3)."""
+    def station_columns(self, nominal: NDArray[np.float64], stations: Any = None) -> NDArray[np.float64]:
+        """Jacobian columns (m, 3k, 6 (S - 1)) of the station frame parameters at nominal points
+        (m, k, 3), each pose seen from its station (:meth:`assign`)."""
         m, nk = nominal.shape[:2]
-        s = self.assign(nominal)
+        s = self.assign(nominal, stations)
         out = np.zeros((m, 3 * nk, self.n_station_params))
         for k in range(1, self.n_stations):
             on = np.flatnonzero(s == k)

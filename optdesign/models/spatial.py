@@ -252,7 +252,10 @@ class SerialModel(KinematicModel):
             mk = mk + p[nc:nc + mk.size].reshape(-1, 3)
         return mk
 
-    def measure(self, q: NDArray[np.float64], params: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    def measure(self, q: NDArray[np.float64], params: NDArray[np.float64] | None = None,
+                stations: Any = None) -> NDArray[np.float64]:
+        """Noise-free measurement (m, r); ``stations`` (0-based, one per pose) names the tracker
+        station each pose is seen from when several stations have frame parameters (default the nearest)."""
         q = self._q(q)
         p = self._params(params)
         T = self.flange(q, p)
@@ -263,10 +266,11 @@ class SerialModel(KinematicModel):
         pts = np.einsum("mij,kj->mki", T[:, :3, :3], self._marker_points(p)) + T[:, None, :3, 3]
         if self._n_station_params:
             nominal = pts if params is None else self.measure(q).reshape(pts.shape)
-            pts = self.noise.station_errors(pts, nominal, p[-self._n_station_params:])
+            pts = self.noise.station_errors(pts, nominal, p[-self._n_station_params:], stations)
         return pts.reshape(q.shape[0], -1)
 
-    def jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+    def jacobian(self, q: NDArray[np.float64], stations: Any = None) -> NDArray[np.float64]:
+        """Jacobian (m, r, p) at the nominal robot; ``stations`` as for :meth:`measure`."""
         q = self._q(q)
         m = q.shape[0]
         out = np.empty((m, self.n_meas, self.n_params))
@@ -275,7 +279,7 @@ class SerialModel(KinematicModel):
             out[s:s + chunk] = self._jacobian_chunk(q[s:s + chunk])
         if self._n_station_params:
             out[:, :, -self._n_station_params:] = self.noise.station_columns(
-                self.measure(q).reshape(m, -1, 3))
+                self.measure(q).reshape(m, -1, 3), stations)
         return out
 
     def _jacobian_schedule(self) -> tuple[list[tuple[Any, ...]], NDArray[np.float64], NDArray[np.bool_]]:

@@ -24,6 +24,7 @@ from ..errors import PlanError
 from ..limits import check_limit
 from ..plan import Plan
 from ..result import OPTIMAL, USER_LIMIT, Result, status_for
+from .._station_choice import station_count
 from .base import Method, Problem
 from .feasibility import FEASIBLE_SOURCE, cell_candidates, joint_box
 
@@ -130,6 +131,49 @@ def bound_kind(source: str) -> str:
     return C.ESTIMATE if source == FEASIBLE_SOURCE else C.PROVEN
 
 
+#: The bound's source over (pose, station) pairs of sampled candidates, and of the user's.
+PAIR_SOURCE = "relaxation over (pose, station) pairs of the feasible poses (sampled)"
+USER_PAIR_SOURCE = "relaxation over (pose, station) pairs of the given candidates"
+
+
+def pair_design(model: Any, k: int, crit: Any, st: CandidateSettings, rng: np.random.Generator,
+                pipeline: str, prior: Any, where: str, user_q: Any = None) -> tuple[Any, ...]:
+    """The candidate pipeline over (pose, station) pairs, for a model with several stations.
+
+    A candidate is a pose seen from one station that sees it (the cell with that station
+    alone); its block is the pose's weighted Jacobian from that station. The plan is chosen
+    among the pairs (no local polish of the poses), so the relaxation over the pairs bounds
+    it: proven for the user's candidates, an estimate over sampled poses.
+
+    Returns the engine's outcome, the poses, their stations (0-based), the bound's source
+    and its kind.
+    """
+    from .._station_choice import feasible_per_station, station_blocks
+
+    if user_q is None:
+        cand_q = cell_candidates(model, st.n_candidates, rng)
+        if cand_q is None:
+            cand_q = make_candidates(model, st.n_candidates, st.kinds, rng).q
+        else:   # the cell's sampler keeps the poses their nearest station sees: uniform
+            # poses beside them, of which those only another station sees become pairs too
+            lo, hi = joint_box(model)
+            extra = rng.uniform(lo, hi, size=(st.n_candidates, lo.size))
+            cand_q = np.concatenate([np.asarray(cand_q, dtype=float), extra])
+    else:
+        cand_q = np.asarray(user_q, dtype=float)
+    ok = feasible_per_station(model, cand_q)
+    pose_i, station_i = np.nonzero(ok)
+    if not pose_i.size:
+        raise PlanError(f"{where}: no candidate pose is seen by any tracker station.")
+    B = station_blocks(model, cand_q)[pose_i, station_i]
+    scales = np.asarray(model.param_scales, dtype=float)
+    out = design_on_blocks(B, k, crit, scales, st, rng, pipeline, prior=prior, where=where)
+    idx = np.asarray(out.indices)
+    if user_q is None:
+        return out, cand_q[pose_i[idx]], station_i[idx], PAIR_SOURCE, C.ESTIMATE
+    return out, cand_q[pose_i[idx]], station_i[idx], USER_PAIR_SOURCE, C.PROVEN
+
+
 class CandidateMethod(Method):
     """Design over candidate poses in the joint box; subclasses set ``name`` and ``pipeline``."""
 
@@ -152,13 +196,17 @@ class CandidateMethod(Method):
         user_q = None
         if "candidates" in options and not _is_kinds(options["candidates"]):
             user_q = self._user_poses(options.pop("candidates"), model, where)
-            if model.cell is not None:
+            if model.cell is not None and station_count(model) < 2:   # several: pairs seen only
                 model.cell.require_feasible(model, user_q, f"the candidate poses given to {where}")
         st = self.settings(options)
         k = model.default_poses if problem.poses is None else int(problem.poses)
         rng = np.random.default_rng(problem.seed)
         scales = np.asarray(model.param_scales, dtype=float)
-        if user_q is None:
+        stations = None
+        if station_count(model) > 1:
+            out, poses, stations, source, kind = pair_design(model, k, crit, st, rng, self.pipeline,
+                                                             problem.prior, where, user_q)
+        elif user_q is None:
             out, source = box_design(model, k, crit, st, rng, self.pipeline, problem.prior, where)
             poses, kind = out.poses, bound_kind(source)
         else:
@@ -167,9 +215,10 @@ class CandidateMethod(Method):
             # Proven for the problem asked: the plan is chosen among the given poses.
             poses, source, kind = user_q[out.indices], "relaxation over the given candidates", C.PROVEN
         bounds = result_bounds(out.bounds, source, kind, problem, k)
-        plan = Plan(poses, model.joint_names, model.name, source=f"optdesign method {self.name}")
+        plan = Plan(poses, model.joint_names, model.name, source=f"optdesign method {self.name}",
+                    stations=stations)
         ev = evaluate(model, plan, bounds, **method_extras(problem.prior, crit))
-        M = C.information_matrix(model.weighted_jacobian(plan.q))
+        M = C.information_matrix(model.weighted_jacobian(plan.q, stations))
         if problem.prior is not None:
             M = M + problem.prior
         eff = crit.efficiency(crit.value(M, scales), bounds, model.n_params)

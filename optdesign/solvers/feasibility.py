@@ -16,6 +16,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from .._station_choice import nearest_stations, station_count, violations_at
 from ..result import CONVERGED, INFEASIBLE, OPTIMAL, SOLVER_ERROR, USER_LIMIT, Result
 
 __all__ = ["joint_box", "cell_constraints", "feasible_rows", "repair", "enforce_cell",
@@ -87,16 +88,21 @@ def random_start(model: Any, m: int, rng: np.random.Generator) -> Array:
     return model.random_poses(m, rng) if q is None else q
 
 
-def feasible_rows(model: Any, q: Array) -> NDArray[np.bool_]:
-    """True for each pose of ``q`` the model's cell accepts (all True without a cell)."""
+def feasible_rows(model: Any, q: Array, stations: Any = None) -> NDArray[np.bool_]:
+    """True for each pose of ``q`` the model's cell accepts (all True without a cell), each
+    seen from its tracker station ``stations`` names (default the nearest)."""
     cell = getattr(model, "cell", None)
     q = np.atleast_2d(np.asarray(q, dtype=float))
     if cell is None:
         return np.ones(q.shape[0], dtype=bool)
+    if stations is not None:
+        from .._station_choice import feasible_at
+
+        return feasible_at(model, q, stations)
     return np.asarray(cell.feasible(model, q), dtype=bool).reshape(-1)
 
 
-def cell_verdict(model: Any, q: Any) -> str | None:
+def cell_verdict(model: Any, q: Any, stations: Any = None) -> str | None:
     """None when plan ``q`` satisfies the model's cell (or there is none / no plan); else one
     sentence naming the violated constraints and the first violating pose."""
     cell = getattr(model, "cell", None)
@@ -107,7 +113,12 @@ def cell_verdict(model: Any, q: Any) -> str | None:
         bad = np.flatnonzero(~feasible_rows(model, q))
         return None if not bad.size else \
             f"{bad.size} of {q.shape[0]} poses of the plan violate the measuring cell; first pose {bad[0] + 1}"
-    v = cell.violations(model, q)
+    if stations is not None:
+        from .._station_choice import violations_at
+
+        v = violations_at(model, q, stations)
+    else:
+        v = cell.violations(model, q)
     if v.all_feasible:
         return None
     bad = np.flatnonzero(~v.feasible)
@@ -202,14 +213,16 @@ def enforce_cell(problem: Any, res: Result) -> Result:
     from ..errors import InvalidInputError, OptdesignError
 
     q = np.asarray(res.plan.q, dtype=float)
-    ok = feasible_rows(model, q)
+    st = res.plan.stations if station_count(model) > 1 else None
+    ok = feasible_rows(model, q, st)
     info = dict(res.info)
     if ok.all():
         info["cell"] = {"feasible": True, "repaired_poses": []}
         return replace(res, info=info)
     bad = np.flatnonzero(~ok)
-    said = str(cell_verdict(model, q))
-    counts = cell.violations(model, q).counts() if hasattr(cell, "violations") else {}
+    said = str(cell_verdict(model, q, st))
+    counts = ((cell.violations(model, q) if st is None else violations_at(model, q, st)).counts()
+              if hasattr(cell, "violations") else {})
     info["cell"] = {"feasible": False, "violated": counts, "repaired_poses": []}
     if res.status not in (OPTIMAL, CONVERGED, USER_LIMIT):
         # Not a plan to repair (a Rule-2 seed, a pattern that ignores the cell): no plan.
@@ -223,11 +236,14 @@ def enforce_cell(problem: Any, res: Result) -> Result:
         status = INFEASIBLE if isinstance(e, InvalidInputError) else SOLVER_ERROR
         return replace(res, plan=None, evaluation=None, status=status, info=info,
                        message=f"{said}. No repair: {e} No plan is returned.")
-    if not feasible_rows(model, q2).all():      # cannot happen: candidates are checked exactly
+    if st is not None:       # the repair's poses were drawn feasible from their nearest station
+        st = np.array(st)
+        st[bad] = nearest_stations(model, q2[bad])
+    if not feasible_rows(model, q2, st).all():      # cannot happen: candidates are checked exactly
         return replace(res, plan=None, evaluation=None, status=SOLVER_ERROR, info=info,
                        message=f"{said}. The repair failed; no plan is returned.")
     info["cell"].update(feasible=True, repaired_poses=[int(b) + 1 for b in bad])
-    plan = res.plan.replace(q=q2, source=f"{res.plan.source} (cell repair)")
+    plan = res.plan.replace(q=q2, source=f"{res.plan.source} (cell repair)", stations=st)
     # Not proven optimal any more until the facade's evaluation says so.
     status = CONVERGED if res.status == OPTIMAL else res.status
     return replace(res, plan=plan, evaluation=None, info=info, status=status,

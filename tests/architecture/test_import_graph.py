@@ -25,7 +25,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("criteria", ("criteria",)),
     ("models", ("models",)),
     ("values", ("plan", "result", "evaluation")),
-    ("setup", ("cell", "motion", "prior", "task")),
+    ("setup", ("cell", "motion", "prior", "task", "_station_choice")),
     ("candidates", ("candidates",)),
     ("patterns", ("patterns",)),
     ("solvers", ("solvers",)),

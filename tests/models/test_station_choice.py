@@ -1,0 +1,134 @@
+"""The tracker station chosen by the design, against brute force and an independent information.
+
+Truths: every assignment of 2 stations to 9 poses (512) and every choice of k (pose, station)
+pairs among 12 (C(12, 8) = 495), each information matrix summed from the per-pose
+sum J^T R^-1 J written in the tracker-noise tests (J by central differences, the station
+frame columns and R written there); a plan's CSV read back.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+import optdesign
+from optdesign._station_choice import choose_stations, nearest_stations
+from optdesign.errors import PlanError
+from optdesign.models.identifiability import identifiable_model
+
+from .test_tracker_noise import ARM3_TOML, _arm3_two, _info_with_stations
+
+
+@pytest.fixture(scope="module")
+def ident():
+    return identifiable_model(_arm3_two())
+
+
+def _per_pose(model, q):
+    """Each pose's information from each station, independently: {(k, s): (p_full, p_full)}."""
+    return {(k, s): _info_with_stations(model.full, q[k:k + 1], np.array([s]))
+            for k in range(q.shape[0]) for s in range(2)}
+
+
+def _log_det(per, idx, pairs):
+    M = sum(per[k, s] for k, s in pairs)
+    sign, ld = np.linalg.slogdet(M[np.ix_(idx, idx)])
+    return ld if sign > 0 else -np.inf
+
+
+@pytest.mark.parametrize("seed", [11, 14])
+def test_chosen_stations_reach_the_brute_force_best(ident, seed) -> None:
+    q = ident.random_poses(9, np.random.default_rng(seed))
+    per = _per_pose(ident, q)
+    idx = np.asarray(ident.report.base_index)
+    lds = {a: _log_det(per, idx, list(enumerate(a))) for a in itertools.product(range(2), repeat=9)}
+    best = max(lds.values())
+    near = tuple(int(v) for v in nearest_stations(ident, q))
+    p = ident.n_params
+    assert np.exp((lds[near] - best) / p) < 0.9            # the nearest rule is far from it here
+    chosen = choose_stations(ident, q)
+    assert lds[tuple(int(v) for v in chosen)] == pytest.approx(best, abs=1e-6)
+    # evaluate of the plan with its stations is the independent sum for those stations
+    ev = optdesign.evaluate(ident, optdesign.Plan(q, ident.joint_names, stations=chosen), bounds=None)
+    assert ev.log_det == pytest.approx(best, abs=1e-5)
+    assert ev.station_rule == "plan" and ev.stations == tuple(int(v) for v in chosen)
+    # the same plan without stations falls back to the nearest station and says so
+    ev0 = optdesign.evaluate(ident, optdesign.Plan(q, ident.joint_names), bounds=None)
+    assert ev0.station_rule == "nearest" and ev0.log_det == pytest.approx(lds[near], abs=1e-5)
+
+
+def test_candidate_pairs_against_brute_force(ident) -> None:
+    # 6 candidate poses x 2 stations = 12 pairs; the plan is 8 of them (a pose may be measured
+    # from both stations). exchange over the pairs against all 495 subsets.
+    q = ident.random_poses(6, np.random.default_rng(3))
+    per = _per_pose(ident, q)
+    idx = np.asarray(ident.report.base_index)
+    pairs = [(k, s) for k in range(6) for s in range(2)]
+    best = max(_log_det(per, idx, sub) for sub in itertools.combinations(pairs, 8))
+    res = optdesign.design(ident, 8, method="exchange", seed=0, candidates=q)
+    assert res.plan.stations is not None
+    got = [(int(np.flatnonzero((q == row).all(axis=1))[0]), int(s))
+           for row, s in zip(res.plan.q, res.plan.stations)]
+    assert len(set(got)) == 8                           # 8 distinct pairs
+    assert res.evaluation.log_det == pytest.approx(_log_det(per, idx, got), abs=1e-5)
+    assert res.evaluation.log_det == pytest.approx(best, abs=1e-6)
+    # the bound over the pairs is proven for the given candidates, and the plan is under it
+    assert res.evaluation.d_efficiency is not None and res.evaluation.d_efficiency <= 1 + 1e-9
+
+
+def test_nlp_plan_gets_its_stations_chosen(ident) -> None:
+    res = optdesign.design(ident, 10, method="nlp", seed=0, max_iter=3)
+    s = res.plan.stations
+    assert s is not None and res.evaluation.station_rule == "plan"
+    q = res.plan.q
+    per = _per_pose(ident, q)
+    idx = np.asarray(ident.report.base_index)
+    assert res.evaluation.log_det == pytest.approx(_log_det(per, idx, list(enumerate(s))), abs=1e-5)
+    near = [int(v) for v in nearest_stations(ident, q)]
+    assert res.evaluation.log_det >= _log_det(per, idx, list(enumerate(near))) - 1e-9
+
+
+def test_station_column_round_trip_and_fallback(tmp_path, capsys, monkeypatch) -> None:
+    import json
+
+    import optdesign._certified_bounds as cb
+    from optdesign.cli import main
+
+    monkeypatch.setattr(cb, "certified_bounds", lambda *a, **k: None)  # the bound is not under test
+    robot = tmp_path / "arm3s.toml"
+    robot.write_text(ARM3_TOML)
+    model = optdesign.load_robot(robot)
+    q = model.random_poses(16, np.random.default_rng(7))
+    s = choose_stations(model, q)
+    plan = optdesign.Plan(q, model.joint_names, stations=s)
+    for name in ("plan.csv", "plan.json"):
+        plan.to_csv(tmp_path / name) if name.endswith(".csv") else plan.to_json(tmp_path / name)
+        back = optdesign.load_plan(tmp_path / name)
+        assert back.stations == tuple(int(v) for v in s)
+        np.testing.assert_array_equal(back.q, q)
+    text = (tmp_path / "plan.csv").read_text().splitlines()
+    assert text[0].endswith(",station") and text[1].endswith(f",{s[0] + 1}")
+    ev = optdesign.evaluate(model, tmp_path / "plan.csv", bounds=None)
+    assert ev.stations == tuple(int(v) for v in s)
+    assert [r["poses"] for r in ev.station_report] == [int((s == 0).sum()), int((s == 1).sum())]
+    assert main(["evaluate", str(robot), "--plan", str(tmp_path / "plan.csv"), "--json"]) == 0
+    d = json.loads(capsys.readouterr()[0])
+    assert d["station"] == [int(v) + 1 for v in s] and d["station_rule"] == "plan"
+    assert d["log_det"] == pytest.approx(ev.log_det, abs=1e-9)
+    optdesign.Plan(q, model.joint_names).to_csv(tmp_path / "bare.csv")
+    assert main(["evaluate", str(robot), "--plan", str(tmp_path / "bare.csv")]) == 0
+    assert "each pose from its nearest (the plan names none)" in capsys.readouterr()[0]
+
+
+@pytest.mark.parametrize("column, msg", [("3", "names station 3"), ("0", "whole number from 1"),
+                                         ("x", "whole number from 1")])
+def test_bad_station_column_is_one_line(tmp_path, column, msg) -> None:
+    robot = tmp_path / "arm3s.toml"
+    robot.write_text(ARM3_TOML)
+    rows = "".join(f"0.{k},0.2,0.3,1\n" for k in range(8))
+    (tmp_path / "p.csv").write_text("q1,q2,q3,station\n" + rows + "0.2,0.1,0.3," + column + "\n")
+    with pytest.raises(PlanError, match=msg) as e:
+        optdesign.evaluate(robot, tmp_path / "p.csv", bounds=None, check_limits=False)
+    assert "\n" not in str(e.value)
