@@ -169,14 +169,15 @@ class SimulationResult:
 
 # -- identification -------------------------------------------------------------------------
 def _fd_jacobian(model: KinematicModel, q: NDArray[np.float64], x: NDArray[np.float64],
-                 w: NDArray[np.float64], W: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+                 w: NDArray[np.float64], W: NDArray[np.float64] | None = None,
+                 stations: Any = None) -> NDArray[np.float64]:
     """Weighted Jacobian (m*r, p) of ``measure(q, x)`` at ``x``, by central differences.
 
     One pair of ``measure`` calls per parameter, each vectorised over the poses;
     the protocol's ``jacobian`` cannot serve here, it holds at the nominal robot only.
     ``W`` (m, r, r), when given, whitens each pose's rows instead of the per-row ``w``.
     """
-    J = finite_difference_jacobian(model, q, x, _FD_STEP)
+    J = finite_difference_jacobian(model, q, x, _FD_STEP, stations=stations)
     if W is not None:
         return np.matmul(W, J).reshape(-1, x.size)
     return (J * w[None, :, None]).reshape(-1, x.size)
@@ -184,7 +185,7 @@ def _fd_jacobian(model: KinematicModel, q: NDArray[np.float64], x: NDArray[np.fl
 
 def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float64],
              x0: NDArray[np.float64] | None = None, xtol: float = 1e-12,
-             max_nfev: int = 200) -> tuple[NDArray[np.float64], int, bool]:
+             max_nfev: int = 200, stations: Any = None) -> tuple[NDArray[np.float64], int, bool]:
     """Identify the parameter deviations from measurements by nonlinear least squares.
 
     Minimises ``sum(((measure(q, x) - y) / noise_std)**2)`` over ``x`` with
@@ -205,6 +206,8 @@ def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float6
         Relative step tolerance of the solver.
     max_nfev : int
         Most residual evaluations.
+    stations : sequence of int, optional
+        The tracker station of each pose (0-based), for models with several (default the nearest).
 
     Returns
     -------
@@ -218,16 +221,17 @@ def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float6
     from scipy.optimize import least_squares
 
     w = 1.0 / np.asarray(model.noise_std, dtype=float)
-    W = model.whitening(q)
+    W = model.whitening(q, stations)
     x0 = np.zeros(model.n_params) if x0 is None else np.asarray(x0, dtype=float)
+    kw = {} if stations is None else {"stations": stations}
 
     def resid(x: NDArray[np.float64]) -> NDArray[np.float64]:
         if W is not None:
-            return np.einsum("mij,mj->mi", W, model.measure(q, x) - y).reshape(-1)
+            return np.einsum("mij,mj->mi", W, model.measure(q, x, **kw) - y).reshape(-1)
         return ((model.measure(q, x) - y) * w).reshape(-1)
 
     def jac(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        return _fd_jacobian(model, q, x, w, W)
+        return _fd_jacobian(model, q, x, w, W, stations)
 
     # xtol 1e-12: a relative step of 1e-12 is far below any noise level, and tighter tolerances only
     # add Jacobian evaluations (2p measure calls each) without moving the estimate.
@@ -239,21 +243,23 @@ def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float6
 # -- one chunk of runs (module level so worker processes can import it) ----------------------
 def _run_chunk(model: KinematicModel, q: NDArray[np.float64], dev_std: NDArray[np.float64],
                workspace_q: NDArray[np.float64], n_runs: int,
-               seed_seq: np.random.SeedSequence) -> tuple[NDArray[np.float64], NDArray[np.float64], int, int]:
+               seed_seq: np.random.SeedSequence, stations: Any = None,
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64], int, int]:
     """Simulate ``n_runs`` calibrations; return (errors (n_runs, p), sum of squared position errors (W,),
-    max nfev, unconverged count)."""
+    max nfev, unconverged count). ``stations``: each pose's tracker station (default the nearest)."""
     rng = np.random.default_rng(seed_seq)
     p = model.n_params
     noise = np.asarray(model.noise_std, dtype=float)
-    W = model.whitening(q)  # pose-dependent noise: draws R_k^{1/2} z = W_k^{-1} z
+    W = model.whitening(q, stations)  # pose-dependent noise: draws R_k^{1/2} z = W_k^{-1} z
+    kw = {} if stations is None else {"stations": stations}
     errors = np.empty((n_runs, p))
     sq = np.zeros(workspace_q.shape[0])
     worst_nfev, bad = 0, 0
     for k in range(n_runs):
         true = rng.standard_normal(p) * dev_std
         z = rng.standard_normal((q.shape[0], noise.size))
-        y = model.measure(q, true) + (z * noise if W is None else np.linalg.solve(W, z[..., None])[..., 0])
-        est, nfev, ok = identify(model, q, y)
+        y = model.measure(q, true, **kw) + (z * noise if W is None else np.linalg.solve(W, z[..., None])[..., 0])
+        est, nfev, ok = identify(model, q, y, stations=stations)
         errors[k] = est - true
         robot = ~model.nuisance_mask  # the robot's position error: station frames left out
         d = model.measure(workspace_q, est * robot) - model.measure(workspace_q, true * robot)
@@ -400,14 +406,15 @@ def simulate(model: KinematicModel, plan: Plan | NDArray[np.float64], runs: int 
     done = 0
     if jobs == 1:
         for i, (size, s) in enumerate(zip(sizes, seqs)):
-            outs[i] = _run_chunk(model, q, dev, wq, size, s)
+            outs[i] = _run_chunk(model, q, dev, wq, size, s, ev.stations)
             done += size
             if progress:
                 progress(done, runs)
     else:
         pool = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint)
         try:
-            futs = [pool.submit(_run_chunk, model, q, dev, wq, size, s) for size, s in zip(sizes, seqs)]
+            futs = [pool.submit(_run_chunk, model, q, dev, wq, size, s, ev.stations)
+                    for size, s in zip(sizes, seqs)]
             for i, f in enumerate(futs):
                 outs[i] = f.result()
                 done += sizes[i]

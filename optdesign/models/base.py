@@ -60,20 +60,23 @@ def check_limits(lower: Any, upper: Any, joint_names: tuple[str, ...], joint_typ
 
 
 def finite_difference_jacobian(model: "KinematicModel", q: Any, params: Any = None,
-                               h: float = 1e-6) -> NDArray[np.float64]:
+                               h: float = 1e-6, stations: Any = None) -> NDArray[np.float64]:
     """Jacobian (m, r, p) of ``model.measure(q, params)`` w.r.t. the parameters by central differences.
 
     One pair of ``measure`` calls per parameter, each vectorised over the poses. Unlike
     :meth:`KinematicModel.jacobian` it holds at any ``params`` (identification needs it away
     from the nominal robot), and it is the independent check of every analytic Jacobian.
+    ``stations`` (0-based, one per pose): the tracker station of each pose, for models with
+    several (default the nearest).
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
     x = np.zeros(model.n_params) if params is None else np.asarray(params, dtype=float)
     J = np.empty((q.shape[0], model.n_meas, model.n_params))
+    kw = {} if stations is None else {"stations": stations}
     for k in range(model.n_params):
         e = np.zeros(model.n_params)
         e[k] = h
-        J[:, :, k] = (model.measure(q, x + e) - model.measure(q, x - e)) / (2 * h)
+        J[:, :, k] = (model.measure(q, x + e, **kw) - model.measure(q, x - e, **kw)) / (2 * h)
     return J
 
 

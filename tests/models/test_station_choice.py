@@ -38,7 +38,7 @@ def _log_det(per, idx, pairs):
     return ld if sign > 0 else -np.inf
 
 
-@pytest.mark.parametrize("seed", [11, 14])
+@pytest.mark.parametrize("seed", [11, pytest.param(14, marks=pytest.mark.slow)])
 def test_chosen_stations_reach_the_brute_force_best(ident, seed) -> None:
     q = ident.random_poses(9, np.random.default_rng(seed))
     per = _per_pose(ident, q)
@@ -132,3 +132,26 @@ def test_bad_station_column_is_one_line(tmp_path, column, msg) -> None:
     with pytest.raises(PlanError, match=msg) as e:
         optdesign.evaluate(robot, tmp_path / "p.csv", bounds=None, check_limits=False)
     assert "\n" not in str(e.value)
+
+
+def test_simulate_measures_each_pose_from_its_station(ident, monkeypatch) -> None:
+    # Noise-free measurements taken from the chosen stations, with the second station's frame
+    # moved: the fit with those stations recovers every deviation; read as if from the nearest
+    # stations it does not. simulate predicts the std of the plan with its stations.
+    import optdesign._certified_bounds as cb
+    from optdesign.simulate import identify, simulate
+
+    monkeypatch.setattr(cb, "certified_bounds", lambda *a, **k: None)  # the bound is not under test
+    q = ident.random_poses(12, np.random.default_rng(5))
+    s = choose_stations(ident, q)
+    near = nearest_stations(ident, q)
+    assert (s != near).any()
+    true = np.random.default_rng(6).standard_normal(ident.n_params) * 1e-4
+    y = ident.measure(q, true, stations=s)
+    est, _, ok = identify(ident, q, y, stations=s)
+    assert ok and np.abs(est - true).max() < 1e-9
+    wrong, _, _ = identify(ident, q, y, stations=near)
+    assert np.abs(wrong - true).max() > 1e-6
+    plan = optdesign.Plan(q, ident.joint_names, stations=s)
+    res = simulate(ident, plan, runs=2, seed=0, n_jobs=1, workspace=5)
+    np.testing.assert_allclose(res.predicted_std, optdesign.evaluate(ident, plan, bounds=None).std, rtol=1e-12)
