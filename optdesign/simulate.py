@@ -207,7 +207,7 @@ def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float6
     max_nfev : int
         Most residual evaluations.
     stations : sequence of int, optional
-        The tracker station of each pose (0-based), for models with several (default the nearest).
+        Each pose's tracker station (0-based) with several stations (default the nearest).
 
     Returns
     -------
@@ -221,9 +221,8 @@ def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float6
     from scipy.optimize import least_squares
 
     w = 1.0 / np.asarray(model.noise_std, dtype=float)
-    W = model.whitening(q, stations)
+    W, kw = model.whitening(q, stations), ({} if stations is None else {"stations": stations})
     x0 = np.zeros(model.n_params) if x0 is None else np.asarray(x0, dtype=float)
-    kw = {} if stations is None else {"stations": stations}
 
     def resid(x: NDArray[np.float64]) -> NDArray[np.float64]:
         if W is not None:
@@ -243,8 +242,7 @@ def identify(model: KinematicModel, q: NDArray[np.float64], y: NDArray[np.float6
 # -- one chunk of runs (module level so worker processes can import it) ----------------------
 def _run_chunk(model: KinematicModel, q: NDArray[np.float64], dev_std: NDArray[np.float64],
                workspace_q: NDArray[np.float64], n_runs: int,
-               seed_seq: np.random.SeedSequence, stations: Any = None,
-               ) -> tuple[NDArray[np.float64], NDArray[np.float64], int, int]:
+               seed_seq: np.random.SeedSequence, stations: Any = None) -> tuple[Any, Any, int, int]:
     """Simulate ``n_runs`` calibrations; return (errors (n_runs, p), sum of squared position errors (W,),
     max nfev, unconverged count). ``stations``: each pose's tracker station (default the nearest)."""
     rng = np.random.default_rng(seed_seq)
@@ -413,8 +411,7 @@ def simulate(model: KinematicModel, plan: Plan | NDArray[np.float64], runs: int 
     else:
         pool = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint)
         try:
-            futs = [pool.submit(_run_chunk, model, q, dev, wq, size, s, ev.stations)
-                    for size, s in zip(sizes, seqs)]
+            futs = [pool.submit(_run_chunk, model, q, dev, wq, n, s, ev.stations) for n, s in zip(sizes, seqs)]
             for i, f in enumerate(futs):
                 outs[i] = f.result()
                 done += sizes[i]
