@@ -98,9 +98,13 @@ class Plan:
         return int(self.q.shape[1])
 
     def replace(self, **changes: Any) -> "Plan":
-        """A copy with some fields changed."""
+        """A copy with some fields changed (new poses of another count drop the stations
+        unless they are given too)."""
         kw = dict(q=self.q, joint_names=self.joint_names, robot=self.robot, source=self.source,
                   stations=self.stations)
+        if "q" in changes and "stations" not in changes and self.stations is not None and \
+                np.shape(changes["q"])[:1] != (self.n_poses,):
+            kw["stations"] = None
         kw.update(changes)
         return Plan(**kw)
 
@@ -169,9 +173,11 @@ class Plan:
         conv = np.array([np.degrees(1.0) if t == "revolute" else 1e3 for t in types])
         vals = self.q * conv[None, :]
         w = max(9, *(len(h) for h in heads))
-        lines = ["  pose " + " ".join(f"{h:>{w}}" for h in heads)]
+        st = self.stations
+        lines = ["  pose " + " ".join(f"{h:>{w}}" for h in heads) + ("  station" if st is not None else "")]
         for k, row in enumerate(vals, start=1):
-            lines.append(f"  {k:>4} " + " ".join(f"{v:>{w}.3f}" for v in row))
+            lines.append(f"  {k:>4} " + " ".join(f"{v:>{w}.3f}" for v in row)
+                         + (f"  {st[k - 1] + 1:>7}" if st is not None else ""))
         return "\n".join(lines)
 
     # -- files: one-line delegations to optdesign.formats.plan_formats ----------------------------

@@ -337,7 +337,8 @@ def _pose_panels(plans: list[Plan], labels: list[str], lines: list[Any]) -> list
     out = []
     for a in range(0, plan.n_poses, POSES_PER_PANEL):
         b = min(a + POSES_PER_PANEL, plan.n_poses)
-        out.append((plan.replace(q=plan.q[a:b]), lab, None if ln is None else ln[a:b], a))
+        st = None if plan.stations is None else plan.stations[a:b]
+        out.append((plan.replace(q=plan.q[a:b], stations=st), lab, None if ln is None else ln[a:b], a))
     return out
 
 

@@ -201,6 +201,7 @@ def _solve(args: argparse.Namespace, model, poses: int | None):  # noqa: ANN001,
 
 
 def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa: ANN001
+    from .._stations import format_station_report
     from ..evaluation import format_evaluation
     from ..formats.files import atomic_write_all
     from ..result import STATUSES
@@ -236,6 +237,8 @@ def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa
             print()
         if res.evaluation is not None:
             print(format_evaluation(res.evaluation))
+            for line in format_station_report(res.evaluation.station_report):
+                print(line)      # with a tracker noise model: poses and log det share per station
         if ordering is not None:
             print("\nmeasuring run (--order):")
             print(ordering.format_table())
@@ -270,8 +273,9 @@ def _ordered(res, model):  # noqa: ANN001, ANN202
         return res, None
     ev = res.evaluation
     info = {**res.info, "order": ordering.to_dict()}
+    st = None if ev is None or ev.stations is None else tuple(int(ev.stations[k]) for k in ordering.order)
     return replace(res, plan=ordering.plan,
-                   evaluation=None if ev is None else replace(ev, q=ordering.plan.q),
+                   evaluation=None if ev is None else replace(ev, q=ordering.plan.q, stations=st),
                    info=info), ordering
 
 
@@ -342,8 +346,11 @@ def read_candidates(model: Any, path: Any) -> Any:
     where = f"the candidate file {str(path)!r}"
     plan = load_plan(path)
     q = plan.check_for(model, where=where)
+    from .._station_choice import station_count
+
     cell = getattr(model, "cell", None)
-    if cell is not None and hasattr(cell, "require_feasible"):
+    # with several tracker stations a candidate is a pose with each station that sees it
+    if cell is not None and hasattr(cell, "require_feasible") and station_count(model) < 2:
         cell.require_feasible(model, q, f"the poses of {where}")
     return plan.replace(q=q)
 

@@ -262,7 +262,9 @@ def order_plan(model: Any, plan: Any, *, home: Any = None, open_path: bool = Fal
                                 f"the plan has {m} (use 'auto' or 'lkh').")
     types = tuple(model.joint_types)
     if model.cell is not None:  # every pose must be measurable, not only safe
-        bad = np.flatnonzero(~np.asarray(model.cell.feasible(model, q), dtype=bool).reshape(-1))
+        from ..solvers.feasibility import feasible_rows  # each pose seen from its plan's station
+
+        bad = np.flatnonzero(~feasible_rows(model, q, given.stations))
         if bad.size:
             return _infeasible(given, q, mo, h, open_path, "pose(s) " + ", ".join(str(k + 1) for k in bad[:10])
                                + " violate the cell's constraints: no safe order exists.", types)
@@ -289,7 +291,8 @@ def order_plan(model: Any, plan: Any, *, home: Any = None, open_path: bool = Fal
     checker.resolve(_edges(designed, h is not None, closed))
     designed_t = route_cost(checker.cost, designed, h is not None, closed) + meas
     src = f"{given.source} ordered" if given.source else "ordered"
-    ordered = given.replace(q=q[order], source=src, robot=given.robot or model.name)  # checked for this robot
+    ordered = given.replace(q=q[order], source=src, robot=given.robot or model.name,  # checked for this robot
+                            stations=None if given.stations is None else np.asarray(given.stations)[order])
     note = "" if settled else (f"stopped after {_MAX_REPAIRS} rounds of checking the moves an order uses; "
                                "every move of this run is checked, but a quicker order may exist.")
     return OrderResult(ordered, readonly(order), tuple(moves),

@@ -110,8 +110,13 @@ def box_design(model: Any, k: int, crit: Any, st: CandidateSettings, rng: np.ran
     Returns the engine's outcome and the source of its bound (:func:`bound_kind` of it says
     whether it is proven). The one place that sets the
     candidates, box, periodic joints and feasibility up, so that ``evaluate``'s certified
-    bound (:mod:`optdesign._certified_bounds`) is exactly the one ``relax`` reports.
+    bound (:mod:`optdesign._certified_bounds`) is exactly the one ``relax`` reports. With
+    several tracker stations the design is over (pose, station) pairs (:func:`pair_design`):
+    its bound is an estimate over the sampled pairs (the box search holds one station rule).
     """
+    if station_count(model) > 1:
+        out, _, _, source, _ = pair_design(model, k, crit, st, rng, pipeline, prior, where)
+        return out, source
     feasible = _feasible(model)
     cand_q = cell_candidates(model, st.n_candidates, rng)
     if cand_q is None:
@@ -128,7 +133,7 @@ def box_design(model: Any, k: int, crit: Any, st: CandidateSettings, rng: np.ran
 def bound_kind(source: str) -> str:
     """The kind of the bound :func:`box_design` names by ``source``: proven over the joint
     box, an estimate over the sampled feasible poses of a cell."""
-    return C.ESTIMATE if source == FEASIBLE_SOURCE else C.PROVEN
+    return C.ESTIMATE if source in (FEASIBLE_SOURCE, PAIR_SOURCE) else C.PROVEN
 
 
 #: The bound's source over (pose, station) pairs of sampled candidates, and of the user's.

@@ -155,3 +155,33 @@ def test_simulate_measures_each_pose_from_its_station(ident, monkeypatch) -> Non
     plan = optdesign.Plan(q, ident.joint_names, stations=s)
     res = simulate(ident, plan, runs=2, seed=0, n_jobs=1, workspace=5)
     np.testing.assert_allclose(res.predicted_std, optdesign.evaluate(ident, plan, bounds=None).std, rtol=1e-12)
+
+
+def test_solve_reports_each_station(tmp_path, capsys) -> None:
+    # solve over (pose, station) pairs of the user's candidates: the plan file has the station
+    # column, and the per-station report (text and --json) holds the independent figures.
+    import json
+
+    from optdesign._stations import station_report
+    from optdesign.cli import main
+
+    robot = tmp_path / "arm3s.toml"
+    robot.write_text(ARM3_TOML)
+    model = optdesign.load_robot(robot)
+    optdesign.Plan(model.random_poses(20, np.random.default_rng(2)), model.joint_names).to_csv(tmp_path / "c.csv")
+    args = ["solve", str(robot), "--method", "exchange", "--poses", "9", "--candidates",
+            str(tmp_path / "c.csv"), "--out", str(tmp_path / "plan.csv")]
+    assert main(args + ["--json"]) == 0
+    d = json.loads(capsys.readouterr()[0])
+    plan = optdesign.load_plan(tmp_path / "plan.csv")
+    assert plan.stations is not None and d["station"] == [s + 1 for s in plan.stations]
+    rep = station_report(model, plan.q, plan.stations)
+    assert [r["poses"] for r in d["stations"]] == [r["poses"] for r in rep]
+    assert sum(r["poses"] for r in rep) == 9
+    for got, want in zip(d["stations"], rep):   # JSON has no inf: null when the rest is singular
+        w = want["log_det_contribution"]
+        assert got["log_det_contribution"] == (pytest.approx(w, rel=1e-6) if np.isfinite(w) else None)
+    assert d["log_det"] == pytest.approx(optdesign.evaluate(model, plan, bounds=None).log_det, abs=1e-6)
+    assert main(args) == 0
+    out = capsys.readouterr()[0]
+    assert "tracker stations:" in out and "station" in out.splitlines()[out.splitlines().index("poses (9):") + 1]
