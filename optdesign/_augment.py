@@ -18,6 +18,7 @@ import numpy as np
 from . import criteria as C
 from .errors import InvalidInputError, NotIdentifiableError
 from .models import KinematicModel
+from .models.base import seen_blocks
 from .plan import Plan
 from .prior import Prior, combine, prior_from_measured, prior_from_std
 
@@ -174,7 +175,7 @@ def check_identifiable(model: KinematicModel) -> None:
     lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
     vertices = np.where(rng.random((k, lo.size)) < 0.5, lo, hi)
     q = np.vstack([model.random_poses(k, rng), vertices])
-    M = C.information_matrix(model.weighted_jacobian(q))
+    M = C.information_matrix(seen_blocks(model, q))   # each pose from any tracker station
     if not np.isfinite(C.log_det(M)):
         raise NotIdentifiableError(
             f"No plan inside the joint limits of {model.name!r} can identify all its parameters: "

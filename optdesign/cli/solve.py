@@ -70,6 +70,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "speeds: a [motion] table, or a URDF's <limit velocity>; see optdesign order)")
     p.add_argument("--route", metavar="ROUTE.csv",
                    help="with --order: the whole run as CSV (every stop in order, via poses included)")
+    p.add_argument("--stations", type=int, metavar="K",
+                   help="place K tracker stations among --station-candidates jointly with the poses "
+                        "(a robot with noise_model = \"tracker\")")
+    p.add_argument("--station-candidates", metavar="SPOTS.csv",
+                   help="candidate tracker spots for --stations: CSV with header x_m,y_m,z_m")
     add_sequential_arguments(p)
     add_json_argument(p)
 
@@ -152,6 +157,9 @@ def run(args: argparse.Namespace) -> int:
         mo = motion_of(model, where="solve --order")  # no axis speeds: one line before any work
         if mo.home is not None:  # ... nor a home pose in collision with the cell
             check_home(model, mo.home, "solve --order", safe=safety_of(model))
+    placement = None
+    if getattr(args, "stations", None) is not None or getattr(args, "station_candidates", None) is not None:
+        model, placement = _placed(args, counts)
     if wants_target(args):
         return run_target(args, model, knob_options(args))
     if len(counts) > 1:
@@ -166,7 +174,26 @@ def run(args: argparse.Namespace) -> int:
             if getattr(args, "measured", None) is None:   # measured poses lower the minimum
                 check_pose_count(model, m)
         return _run_sweep(args, model, counts)
-    return _run_one(args, model, counts[0])
+    return _run_one(args, model, counts[0], placement)
+
+
+def _placed(args: argparse.Namespace, counts: list[int | None]):  # noqa: ANN202
+    """``--stations K --station-candidates SPOTS``: the robot with its tracker at the chosen
+    spots, and the placement (its design is the one reported)."""
+    from .._station_placement import place_stations
+    from ..errors import InvalidInputError
+
+    if args.stations is None or args.station_candidates is None:
+        raise InvalidInputError("--stations K and --station-candidates SPOTS.csv go together.")
+    if len(counts) > 1 or args.order or wants_target(args):
+        raise InvalidInputError("--stations takes one pose count, without --order or a target.")
+    opts = knob_options(args)
+    robot = args.robot or args.example
+    if getattr(args, "candidates", None) is not None:
+        opts["candidates"] = read_candidates(robot_from_args(args), args.candidates)
+    pl = place_stations(robot, args.stations, args.station_candidates, counts[0], method=args.method,
+                        criterion=args.criterion, seed=args.seed, **design_kwargs(args), **opts)
+    return pl.model, pl
 
 
 def knob_options(args: argparse.Namespace) -> dict[str, object]:
@@ -200,14 +227,15 @@ def _solve(args: argparse.Namespace, model, poses: int | None):  # noqa: ANN001,
                   **design_kwargs(args), **opts)
 
 
-def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa: ANN001
+def _run_one(args: argparse.Namespace, model, poses: int | None, placement=None) -> int:  # noqa: ANN001
     from .._stations import format_station_report
     from ..evaluation import format_evaluation
     from ..formats.files import atomic_write_all
     from ..result import STATUSES
     from ._common import plan_file_items
 
-    res = _solve(args, model, poses)   # Ctrl-C raises KeyboardInterrupt: nothing is written
+    # Ctrl-C raises KeyboardInterrupt: nothing is written
+    res = _solve(args, model, poses) if placement is None else placement.result
     ordering = None
     if args.order and res.plan is not None:
         res, ordering = _ordered(res, model)
@@ -225,8 +253,12 @@ def _run_one(args: argparse.Namespace, model, poses: int | None) -> int:  # noqa
             d["out"] = args.out
         if args.route and ordering is not None:
             d["route"] = args.route
+        if placement is not None:
+            d["placement"] = placement.to_dict()
         print_json(d)
     else:
+        for line in ([] if placement is None else placement.lines()):
+            print(line)
         print(f"method: {res.method}   status: {res.status} ({STATUSES.get(res.status, '')})")
         if res.message:
             print(f"message: {res.message}")

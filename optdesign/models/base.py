@@ -333,6 +333,17 @@ class KinematicModel(ABC):
         return gen.uniform(self.lower, self.upper, size=(m, self.n_joints))
 
 
+def seen_blocks(model: KinematicModel, q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The weighted Jacobian of poses ``q`` from every tracker station (stacked, (S m, r, p)),
+    or from the one rule of a model with one station or none: what plans of these poses can
+    see, each pose measured from any station (identifiability, the probe of a problem)."""
+    noise = model.noise_model
+    if noise is None or noise.n_stations < 2:
+        return model.weighted_jacobian(q)
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    return np.concatenate([model.weighted_jacobian(q, np.full(q.shape[0], s)) for s in range(noise.n_stations)])
+
+
 def poses_needed(model: KinematicModel, known_rank: int = 0) -> int:
     """The pose-count rule: the fewest poses whose r measured coordinates each, with prior
     information of rank ``known_rank``, can identify the p parameters:

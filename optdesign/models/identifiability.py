@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from .._validation import check_int, readonly
 from ..errors import InvalidInputError, NotIdentifiableError
-from .base import KinematicModel, poses_needed
+from .base import KinematicModel, poses_needed, seen_blocks
 
 __all__ = ["IdentifiabilityReport", "BaseParameterModel", "identifiability_report",
            "identifiable_model", "require_identifiable", "numerical_rank", "MarkerOnAxisWarning",
@@ -138,7 +138,7 @@ def _coef(c: float, sign: bool = False) -> str:
 
 def _stacked(model: KinematicModel, n_poses: int, seed: int) -> NDArray[np.float64]:
     q = model.random_poses(n_poses, np.random.default_rng(seed))
-    J = model.weighted_jacobian(q) / np.asarray(model.param_scales)[None, None, :]
+    J = seen_blocks(model, q) / np.asarray(model.param_scales)[None, None, :]
     A = J.reshape(-1, model.n_params)
     if not np.all(np.isfinite(A)):
         raise NotIdentifiableError(f"The Jacobian of {model.name!r} has non-finite entries at random "

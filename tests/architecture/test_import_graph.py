@@ -31,7 +31,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("solvers", ("solvers",)),
     ("io", ("io",)),
     ("facades", ("", "_design", "_augment", "_fewest", "_select", "_select_blocks", "_evaluate", "_certified_bounds", "simulate",
-                 "_stations", "_plot_numbers", "_plot_scene",
+                 "_stations", "_station_placement", "_plot_numbers", "_plot_scene",
                  "plot", "ordering", "target", "_identify_fit", "identify", "_calibrated_file", "compensate",
                  "_synthetic_measurements")),
     ("entry points", ("cli", "bench", "__main__")),

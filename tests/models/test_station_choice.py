@@ -185,3 +185,65 @@ def test_solve_reports_each_station(tmp_path, capsys) -> None:
     assert main(args) == 0
     out = capsys.readouterr()[0]
     assert "tracker stations:" in out and "station" in out.splitlines()[out.splitlines().index("poses (9):") + 1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n_spots", [4, 5])
+def test_station_placement_against_brute_force_over_spot_subsets(tmp_path, n_spots) -> None:
+    # 4 (5) candidate spots, 2 stations: greedy + exchange over the spots (a pose design inside
+    # each) reaches the best of the designs of all C(4, 2) = 6 (10) sets.
+    from optdesign._station_placement import model_with_stations, place_stations
+
+    robot = tmp_path / "arm3s.toml"
+    robot.write_text(ARM3_TOML)
+    spots = np.array([[1.0, 0.3, 0.6], [-0.6, 0.9, 0.4], [0.2, -1.1, 0.5], [1.2, 1.2, 1.4],
+                      [-1.0, -0.4, 0.2]])[:n_spots]
+    (tmp_path / "spots.csv").write_text("x_m,y_m,z_m\n" + "".join(",".join(map(str, s)) + "\n" for s in spots))
+    cand = optdesign.load_robot(robot).random_poses(12, np.random.default_rng(4))
+    opts = {"candidates": cand}
+    got = place_stations(robot, 2, tmp_path / "spots.csv", 8, method="exchange", seed=0, **opts)
+    brute = {sub: optdesign.design(model_with_stations(robot, spots[list(sub)]), 8, method="exchange",
+                                   seed=0, **opts).evaluation.log_det
+             for sub in itertools.combinations(range(n_spots), 2)}
+    best = max(brute, key=brute.get)
+    assert got.spots == best and got.result.evaluation.log_det == pytest.approx(brute[best], abs=1e-9)
+    assert got.n_designs <= len(brute) + n_spots              # each set designed once at most
+    np.testing.assert_allclose(got.model.noise_model.stations, spots[list(best)])
+    # the plan evaluated on the placed robot is the independent figure for its stations
+    ev = optdesign.evaluate(got.model, got.result.plan, bounds=None)
+    assert ev.log_det == pytest.approx(brute[best], abs=1e-6) and ev.station_rule == "plan"
+    assert got.lines()[0].startswith(f"tracker stations placed: spots {best[0] + 1}, {best[1] + 1}")
+
+
+def test_solve_places_the_stations(tmp_path, capsys) -> None:
+    # solve --stations 2 --station-candidates: the best of the 3 sets of 2 spots, the plan
+    # written with its stations, the placement in the text and the JSON.
+    import json
+
+    from optdesign._station_placement import model_with_stations
+    from optdesign.cli import main
+
+    robot = tmp_path / "arm3s.toml"
+    robot.write_text(ARM3_TOML)
+    spots = np.array([[1.0, 0.3, 0.6], [0.2, -1.1, 0.5], [-0.6, 0.9, 0.4]])
+    (tmp_path / "spots.csv").write_text("x_m,y_m,z_m\n" + "".join(",".join(map(str, s)) + "\n" for s in spots))
+    cand = optdesign.load_robot(robot).random_poses(12, np.random.default_rng(4))
+    optdesign.Plan(cand, ("q1", "q2", "q3")).to_csv(tmp_path / "c.csv")
+    brute = {sub: optdesign.design(model_with_stations(robot, spots[list(sub)]), 8, method="exchange",
+                                   seed=0, candidates=cand).evaluation.log_det
+             for sub in itertools.combinations(range(3), 2)}
+    best = max(brute, key=brute.get)
+    args = ["solve", str(robot), "--method", "exchange", "--poses", "8", "--candidates", str(tmp_path / "c.csv"),
+            "--stations", "2", "--station-candidates", str(tmp_path / "spots.csv"), "--out", str(tmp_path / "p.csv")]
+    assert main(args + ["--json"]) == 0
+    d = json.loads(capsys.readouterr()[0])
+    assert d["placement"]["spots"] == [s + 1 for s in best]
+    assert d["log_det"] == pytest.approx(brute[best], abs=1e-9)
+    plan = optdesign.load_plan(tmp_path / "p.csv")
+    assert plan.stations is not None
+    ev = optdesign.evaluate(model_with_stations(robot, spots[list(best)]), plan, bounds=None)
+    assert ev.log_det == pytest.approx(brute[best], abs=1e-5)
+    assert main(args[:-2]) == 0
+    assert f"tracker stations placed: spots {best[0] + 1}, {best[1] + 1}" in capsys.readouterr()[0]
+    assert main(args[:-6] + ["--stations", "2"]) == 2          # one without the other: one line
+    assert "go together" in capsys.readouterr()[1]
