@@ -60,20 +60,23 @@ def check_limits(lower: Any, upper: Any, joint_names: tuple[str, ...], joint_typ
 
 
 def finite_difference_jacobian(model: "KinematicModel", q: Any, params: Any = None,
-                               h: float = 1e-6) -> NDArray[np.float64]:
+                               h: float = 1e-6, stations: Any = None) -> NDArray[np.float64]:
     """Jacobian (m, r, p) of ``model.measure(q, params)`` w.r.t. the parameters by central differences.
 
     One pair of ``measure`` calls per parameter, each vectorised over the poses. Unlike
     :meth:`KinematicModel.jacobian` it holds at any ``params`` (identification needs it away
     from the nominal robot), and it is the independent check of every analytic Jacobian.
+    ``stations`` (0-based, one per pose): the tracker station of each pose, for models with
+    several (default the nearest).
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
     x = np.zeros(model.n_params) if params is None else np.asarray(params, dtype=float)
     J = np.empty((q.shape[0], model.n_meas, model.n_params))
+    kw = {} if stations is None else {"stations": stations}
     for k in range(model.n_params):
         e = np.zeros(model.n_params)
         e[k] = h
-        J[:, :, k] = (model.measure(q, x + e) - model.measure(q, x - e)) / (2 * h)
+        J[:, :, k] = (model.measure(q, x + e, **kw) - model.measure(q, x - e, **kw)) / (2 * h)
     return J
 
 
@@ -220,16 +223,18 @@ class KinematicModel(ABC):
         """Measured position rows (the first ones; orientation rows ``rx, ry, rz`` follow)."""
         return sum(1 for n in self.meas_names if n not in ("rx", "ry", "rz"))
 
-    def whitening(self, q: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    def whitening(self, q: NDArray[np.float64], stations: Any = None) -> NDArray[np.float64] | None:
         """``R_k^{-1/2}`` (m, r, r) of each pose's measurement noise, or None for the constant
-        per-row ``noise_std`` (whose whitening is the diagonal ``1 / noise_std``)."""
+        per-row ``noise_std`` (whose whitening is the diagonal ``1 / noise_std``); ``stations``
+        (0-based, one per pose) names the tracker station of each pose (default the nearest)."""
         noise = self.noise_model
         if noise is None:
             return None
         y = np.asarray(self.measure(np.atleast_2d(np.asarray(q, dtype=float))), dtype=float)
         m, r = y.shape
         npos = self._position_count()
-        Wp = noise.point_whitening(y[:, :npos].reshape(m, npos // 3, 3))
+        pts = y[:, :npos].reshape(m, npos // 3, 3)
+        Wp = noise.point_whitening(pts, noise.assign(pts, stations))
         W = np.zeros((m, r, r))
         for j in range(npos // 3):
             W[:, 3 * j:3 * j + 3, 3 * j:3 * j + 3] = Wp[:, j]
@@ -238,16 +243,19 @@ class KinematicModel(ABC):
             W[:, i, i] = 1.0 / sig[i]
         return W
 
-    def weighted_jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+    def weighted_jacobian(self, q: NDArray[np.float64], stations: Any = None) -> NDArray[np.float64]:
         """Jacobian whitened by each pose's noise: (m, r, p).
 
         ``sum_k Jw_k^T Jw_k`` is the Fisher information matrix of the parameters. With the
         constant per-row noise each row is divided by its std; with a pose-dependent noise
-        model (:attr:`noise_model`) each pose's block is ``R_k^{-1/2} J_k``.
+        model (:attr:`noise_model`) each pose's block is ``R_k^{-1/2} J_k``, seen from the
+        tracker station ``stations`` names for it (0-based, one per pose; default the nearest).
         """
-        W = self.whitening(q)
+        W = self.whitening(q, stations)
         if W is None:
             return self.jacobian(q) / self.noise_std[None, :, None]
+        if stations is not None and getattr(self.noise_model, "n_station_params", 0):
+            return np.matmul(W, self.jacobian(q, stations=stations))  # type: ignore[call-arg]
         return np.matmul(W, self.jacobian(q))
 
     def symbolic_nominal_measure(self, q: Any) -> Any:
@@ -323,6 +331,17 @@ class KinematicModel(ABC):
         """``m`` poses drawn uniformly inside the joint limits, (m, n)."""
         gen = np.random.default_rng(rng)
         return gen.uniform(self.lower, self.upper, size=(m, self.n_joints))
+
+
+def seen_blocks(model: KinematicModel, q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The weighted Jacobian of poses ``q`` from every tracker station (stacked, (S m, r, p)),
+    or from the one rule of a model with one station or none: what plans of these poses can
+    see, each pose measured from any station (identifiability, the probe of a problem)."""
+    noise = model.noise_model
+    if noise is None or noise.n_stations < 2:
+        return model.weighted_jacobian(q)
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    return np.concatenate([model.weighted_jacobian(q, np.full(q.shape[0], s)) for s in range(noise.n_stations)])
 
 
 def poses_needed(model: KinematicModel, known_rank: int = 0) -> int:

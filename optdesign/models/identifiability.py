@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from .._validation import check_int, readonly
 from ..errors import InvalidInputError, NotIdentifiableError
-from .base import KinematicModel, poses_needed
+from .base import KinematicModel, poses_needed, seen_blocks
 
 __all__ = ["IdentifiabilityReport", "BaseParameterModel", "identifiability_report",
            "identifiable_model", "require_identifiable", "numerical_rank", "MarkerOnAxisWarning",
@@ -138,7 +138,7 @@ def _coef(c: float, sign: bool = False) -> str:
 
 def _stacked(model: KinematicModel, n_poses: int, seed: int) -> NDArray[np.float64]:
     q = model.random_poses(n_poses, np.random.default_rng(seed))
-    J = model.weighted_jacobian(q) / np.asarray(model.param_scales)[None, None, :]
+    J = seen_blocks(model, q) / np.asarray(model.param_scales)[None, None, :]
     A = J.reshape(-1, model.n_params)
     if not np.all(np.isfinite(A)):
         raise NotIdentifiableError(f"The Jacobian of {model.name!r} has non-finite entries at random "
@@ -349,11 +349,17 @@ class BaseParameterModel(KinematicModel):
         return self.report.combination @ np.asarray(full_params, dtype=float).reshape(-1)
 
     # -- kinematics ------------------------------------------------------------------------------
-    def measure(self, q: NDArray[np.float64], params: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        return self.full.measure(q, None if params is None else self.full_params(params))
+    def measure(self, q: NDArray[np.float64], params: NDArray[np.float64] | None = None,
+                stations: Any = None) -> NDArray[np.float64]:
+        full = None if params is None else self.full_params(params)
+        if stations is None:
+            return self.full.measure(q, full)
+        return self.full.measure(q, full, stations=stations)  # type: ignore[call-arg]
 
-    def jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        return self.full.jacobian(q)[:, :, self._idx]
+    def jacobian(self, q: NDArray[np.float64], stations: Any = None) -> NDArray[np.float64]:
+        if stations is None:
+            return self.full.jacobian(q)[:, :, self._idx]
+        return self.full.jacobian(q, stations=stations)[:, :, self._idx]  # type: ignore[call-arg]
 
     def symbolic_jacobian(self, q: Any) -> Any:
         return self.full.symbolic_jacobian(q)[:, [int(j) for j in self._idx]]
