@@ -15,9 +15,11 @@ For one symbolic pose ``q`` the rows ``lbg <= g(q) <= ubg`` are:
   ball clear of the other segment (by its radius) keeps the capsule clear. The squared
   distance of a point to a segment (clamped projection) is continuously differentiable.
 
+* the URDF's collision shapes against the robot planes: each moving shape's lowest point,
+  bounded from below by a few smooth terms (:mod:`optdesign.cell.shape_rows`).
+
 The joint margins are not rows: they are the variable bounds ``cell.joint_bounds(model)``.
-URDF collision shapes (self-collision, and the robot planes against them) have no smooth
-form here; plans using them are checked exactly.
+The URDF shapes' self-collision has no smooth form here; plans using it are checked exactly.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from numpy.typing import NDArray
 
 from ..errors import InvalidInputError
 from .kinematics import symbolic_arm_points, symbolic_end_rotation
+from .shape_rows import shape_plane_rows
 
 __all__ = ["symbolic_constraints", "constraint_rows", "sphere_chain"]
 
@@ -81,6 +84,7 @@ def constraint_rows(cell: Any, model: Any, q: Any, inflation: float = 1.1) -> li
             if touching:
                 rad = max(float(r[s]) for s in touching)
                 rows.append((pl.name, ca.dot(n, P[k] - p0) - pl.clearance - rad, 0.0, _INF))
+    rows += shape_plane_rows(cell, model, q)
     rows += _keepout_rows(cell, P, inflation, ca)
     if cell.marker_box is not None:
         for i, c in enumerate("xyz"):

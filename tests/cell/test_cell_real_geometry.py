@@ -211,3 +211,43 @@ def test_a_copied_urdf_finds_example_robot_data_s_meshes(tmp_path: Path, monkeyp
     col = UrdfCollision(urdf=urdf, srdf=None, skip_adjacent=1, joint_names=("shoulder_pan_joint",))
     names = [o.name for o in Reference("ur10", ("shoulder_pan_joint",)).geom.geometryObjects]
     assert col.n_pairs > 0 and [o.name for o in col._build()["geom"].geometryObjects] == names
+
+
+def _coal_floor_gaps(ref: Reference, row: np.ndarray) -> tuple[float, float]:
+    """(smallest coal distance of a shape to the floor's clearance, of a joint origin, the tip or
+    the marker): both >= 0 exactly when the pose keeps the floor's clearance."""
+    pin.forwardKinematics(ref.model, ref.data, ref.q(row))
+    pin.updateFramePlacements(ref.model, ref.data)
+    pin.updateGeometryPlacements(ref.model, ref.data, ref.geom, ref.gdata)
+    objs, oMg = ref.geom.geometryObjects, ref.gdata.oMg
+    shapes = min(coal.distance(objs[k].geometry, coal.Transform3s(oMg[k].rotation, oMg[k].translation),
+                               ref.floor, coal.Transform3s(), coal.DistanceRequest(), coal.DistanceResult())
+                 for k in ref.on_floor_shapes)
+    pts = [ref.data.oMi[j].translation for j in ref.jids] + [ref.data.oMf[ref.ftip].translation,
+                                                               ref.data.oMf[ref.ftip].act(MARKER)]
+    return float(shapes), min(float(ref.n_world @ p - ref.floor.d) for p in pts)
+
+
+@pytest.mark.parametrize("name", _arms(fast=("ur10",)))
+def test_nlp_floor_rows_are_conservative_and_close_by_coal(name: str, tmp_path: Path) -> None:
+    """The NLP's floor rows (the URDF shapes besides the capsules): a pose they accept keeps the
+    floor's clearance by coal's distance, and a pose coal finds clear by more than the rows'
+    cover (COVER) they accept."""
+    ca = pytest.importorskip("casadi")
+    from optdesign.cell.shape_rows import COVER
+    from optdesign.cell.smooth import constraint_rows
+
+    model = load_robot(_robot_file(tmp_path, name))
+    ref = Reference(name, model.joint_names)
+    x = ca.SX.sym("q", model.n_joints)
+    rows = [r for r in constraint_rows(model.cell, model, x) if r[0] == "floor"]
+    assert len(rows) > len(ref.on_floor_shapes)  # the shapes have rows, not only the capsules
+    fn = ca.Function("g", [x], [ca.vertcat(*[e for _, e, _, _ in rows])])
+    q = model.random_poses(200, np.random.default_rng(4))
+    accepted = np.all(np.array(fn.map(q.shape[0])(q.T)).T >= -1e-9, axis=1)
+    gaps = np.array([_coal_floor_gaps(ref, row) for row in q])
+    clear = np.all(gaps >= -1e-6, axis=1)
+    assert not np.any(accepted & ~clear)
+    well_clear = (gaps[:, 0] >= COVER + 1e-6) & (gaps[:, 1] >= 1e-6)
+    assert np.all(accepted[well_clear])
+    assert well_clear.sum() > 40 and (~clear).sum() > 15  # neither side is vacuous
