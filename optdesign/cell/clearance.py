@@ -21,7 +21,9 @@ by at most ``sum_j L[t, j] |dq_j|``:
   :meth:`~optdesign.cell.collision.UrdfCollision.pair_levers`;
 * a moving URDF shape against a robot plane (but the shapes mounted on it): the signed
   distance of its lowest point minus the clearance, moving at most at the speed of its
-  points (:meth:`~optdesign.cell.collision.UrdfCollision.shape_levers`).
+  points (:meth:`~optdesign.cell.collision.UrdfCollision.shape_levers`);
+* a moving URDF shape against a keep-out volume: coal's distance minus the clearance (a lower
+  bound of it far from the volume), with the same levers.
 
 The point speeds are the largest over ``n_poses`` random poses, times ``margin`` (finite
 differences of the cell's arm points), as for the fixed step of the move checks.
@@ -75,7 +77,7 @@ def move_gaps(cell: Any, model: Any, q: NDArray[np.float64]) -> NDArray[np.float
     sc = cell.self_collision
     if sc is not None and sc.meshes is not None:
         cols.append(sc.meshes.pair_distances(model, q))
-        cols += [gap[:, np.isfinite(gap[0])] for gap in cell.shape_plane_gaps(model, q)]
+        cols += [gap[:, np.isfinite(gap[0])] for _, gap in cell.shape_gaps(model, q)]
     return np.concatenate(cols, axis=1) if cols else np.zeros((m, 0))
 
 
@@ -112,7 +114,8 @@ def gap_levers(cell: Any, model: Any, n_poses: int = 64, seed: int = 0, margin: 
     sc = cell.self_collision
     if sc is not None and sc.meshes is not None:
         rows.append(margin * sc.meshes.pair_levers(model, q))
-        if cell.shape_plane_gaps(model, q[:1]):
+        parts = cell.shape_gaps(model, q[:1])
+        if parts:
             lev = margin * sc.meshes.shape_levers(model, q)[0][sc.meshes.moving_indices]
-            rows += [lev[np.isfinite(gap[0])] for gap in cell.shape_plane_gaps(model, q[:1])]
+            rows += [lev[np.isfinite(gap[0])] for _, gap in parts]
     return np.concatenate(rows, axis=0) if rows else np.zeros((0, model.n_joints))

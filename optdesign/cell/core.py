@@ -220,7 +220,7 @@ class Cell:
             if sc is not None and sc.meshes is not None and not (t is not None and t.line_of_sight):
                 # the costly part is the URDF shapes alone: the other columns are those just checked
                 free = np.ones(idx.size, dtype=bool)
-                for gap in self.shape_plane_gaps(model, q[idx]):
+                for _, gap in self.shape_gaps(model, q[idx]):
                     free &= -gap.min(axis=1, initial=np.inf) <= FEASIBILITY_TOL  # as Violations counts
                 ok[idx[free]] = ~sc.meshes.collides(model, q[idx[free]])
                 ok[idx[~free]] = False
@@ -244,28 +244,52 @@ class Cell:
     def _robot_planes(self) -> list[int]:
         return [k for k, pl in enumerate(self.planes) if pl.applies_to == "robot"]
 
-    def shape_plane_gaps(self, model: Any, q: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+    def shape_plane_gaps(self, model: Any, q: NDArray[np.float64],
+                         placed: Any = None) -> list[NDArray[np.float64]]:
         """Per robot plane, the gap (m, S) of each moving URDF shape beyond the clearance (m;
         +inf for the shapes mounted on the plane); empty without URDF shapes or robot planes."""
         meshes = self.self_collision.meshes if self.self_collision is not None else None
         planes = self._robot_planes()
         if meshes is None or not planes or not len(meshes.shape_names):
             return []
-        placed = meshes.placements(model, q)
+        placed = meshes.placements(model, q) if placed is None else placed
         return [meshes.plane_gaps(model, q, self.planes[k].point, self.planes[k].normal, placed)
                 - self.planes[k].clearance for k in planes]
 
+    def shape_keepout_gaps(self, model: Any, q: NDArray[np.float64],
+                           placed: Any = None) -> list[NDArray[np.float64]]:
+        """Per keep-out volume, the gap (m, S) of each moving URDF shape beyond its clearance
+        (coal's; see :mod:`optdesign.cell.shape_keepout`); empty without URDF shapes or volumes."""
+        meshes = self.self_collision.meshes if self.self_collision is not None else None
+        if meshes is None or not self.keepouts or not len(meshes.shape_names):
+            return []
+        from .shape_keepout import shape_keepout_gaps
+
+        placed = meshes.placements(model, q) if placed is None else placed
+        return [shape_keepout_gaps(meshes, model, q, vol, placed) for vol in self.keepouts]
+
+    def shape_gaps(self, model: Any, q: NDArray[np.float64]) -> list[tuple[str, NDArray[np.float64]]]:
+        """``(part name, gaps (m, S))`` of the moving URDF shapes against every robot plane and
+        keep-out volume (the shapes placed once)."""
+        meshes = self.self_collision.meshes if self.self_collision is not None else None
+        if meshes is None or not (self._robot_planes() or self.keepouts) or not len(meshes.shape_names):
+            return []
+        placed = meshes.placements(model, q)
+        names = [self.planes[k].name for k in self._robot_planes()] + [v.name for v in self.keepouts]
+        return list(zip(names, self.shape_plane_gaps(model, q, placed) + self.shape_keepout_gaps(model, q, placed)))
+
     def _with_shapes_on_planes(self, model: Any, q: NDArray[np.float64],
                                cols: list[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
-        """The robot planes' columns with the URDF shapes besides the capsules (the worse of the two)."""
-        gaps = self.shape_plane_gaps(model, q)
+        """The robot planes' and keep-outs' columns with the URDF shapes besides the capsules
+        (the worse of the two)."""
+        gaps = self.shape_gaps(model, q)
         if not gaps:
             return cols
         shapes = self.self_collision.meshes.shape_names  # type: ignore[union-attr]
         out = list(cols)
         rows = np.arange(q.shape[0])
-        for k, gap in zip(self._robot_planes(), gaps):
-            c = next(i for i, col in enumerate(out) if col[0] == self.planes[k].name)
+        for part, gap in gaps:
+            c = next(i for i, col in enumerate(out) if col[0] == part)
             name, unit, amount, idx, labels = out[c]
             s = np.argmin(gap, axis=1)
             worse = -gap[rows, s] > amount

@@ -19,6 +19,10 @@ below by the smallest of a few smooth terms (each row ``n . t + term(w) - cleara
   every vertex lies within ``delta_i`` of some chosen point ``s_i``, so ``w . s_i - delta_i``
   over the chosen points is at most the lowest vertex's value (at most :data:`COVER` lower).
 
+Against the keep-out boxes and cylinders, each shape is enclosed in a capsule
+(:func:`hull_capsule`) carrying a sphere chain, whose balls keep their radius plus the
+clearance outside the volume (as the robot's own capsules do).
+
 So the rows are conservative (the ``eps`` of the square roots and the ``delta_i`` only move the
 shape away from the plane) and the exact check, which stays exact, accepts what they accept.
 The swept-sphere radius coal adds to a shape is subtracted from every term.
@@ -31,7 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["COVER", "shape_plane_rows", "shape_links", "cover_points"]
+__all__ = ["COVER", "shape_plane_rows", "shape_keepout_rows", "shape_links", "cover_points", "hull_capsule"]
 
 #: m: the largest distance from a mesh's hull vertex to the chosen point standing for it.
 COVER = 0.015
@@ -188,4 +192,59 @@ def shape_plane_rows(cell: Any, model: Any, q: Any) -> list[tuple[str, Any, floa
             w = ca.mtimes(T[:3, :3].T, ca.DM(n))  # the normal in the shape's frame
             base = ca.dot(ca.DM(n), T[:3, 3]) - float(n @ pl.point) - pl.clearance
             rows += [(pl.name, base + e, 0.0, np.inf) for e in _term_exprs(terms, w, ca)]
+    return rows
+
+
+def hull_capsule(geometry: Any) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """A capsule ``(a, b, r)`` in the shape's frame that holds the shape (its swept sphere too)."""
+    from .shape_keepout import bounding_capsule
+    from .shapes import _hull_vertices
+
+    kind = type(geometry).__name__
+    swept = float(geometry.getSweptSphereRadius()) if hasattr(geometry, "getSweptSphereRadius") else 0.0
+    if kind == "Sphere":
+        a = b = np.zeros(3)
+        r = float(geometry.radius)
+    elif kind in ("Capsule", "Cylinder", "Cone"):
+        hl = float(geometry.halfLength)
+        a, b = np.array([0.0, 0.0, -hl]), np.array([0.0, 0.0, hl])
+        r = float(geometry.radius)
+    else:
+        if kind == "Box":
+            V = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * np.asarray(geometry.halfSide)
+        elif kind == "Ellipsoid":
+            V = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * np.asarray(geometry.radii)
+        else:
+            raw = geometry.vertices() if hasattr(geometry, "vertices") else geometry.points()
+            V = _hull_vertices(np.asarray(raw, dtype=float).reshape(-1, 3))
+        a, b, r = bounding_capsule(V)
+    return a, b, r + swept
+
+
+def shape_keepout_rows(cell: Any, model: Any, q: Any, inflation: float) -> list[tuple[str, Any, float, float]]:
+    """The rows ``(volume, squared distance, (R + clearance)^2, inf)`` of the balls of a sphere
+    chain on each moving URDF shape's enclosing capsule, for every keep-out volume."""
+    import casadi as ca
+
+    from .smooth import sphere_chain
+
+    sc = cell.self_collision
+    if sc is None or sc.meshes is None or not cell.keepouts:
+        return []
+    links = shape_links(cell, model)
+    if not links:
+        return []
+    st = sc.meshes._build()
+    objs = st["geom"].geometryObjects
+    frames = _frames(model, q, symbolic=True)
+    rows: list[tuple[str, Any, float, float]] = []
+    for s, k, C, _ in links:
+        a, b, r = hull_capsule(objs[st["moving"][s]].geometry)
+        T = frames[k] @ ca.DM(C)
+        A, B = T[:3, :3] @ ca.DM(a) + T[:3, 3], T[:3, :3] @ ca.DM(b) + T[:3, 3]
+        count, R = sphere_chain(float(np.linalg.norm(b - a)), r, inflation)
+        for vol in cell.keepouts:
+            for i in range(count):
+                c = A + (i / (count - 1)) * (B - A)
+                rows.append((vol.name, vol.symbolic_dist2(c, ca), (R + vol.clearance) ** 2, np.inf))
     return rows

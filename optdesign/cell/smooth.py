@@ -16,7 +16,8 @@ For one symbolic pose ``q`` the rows ``lbg <= g(q) <= ubg`` are:
   distance of a point to a segment (clamped projection) is continuously differentiable.
 
 * the URDF's collision shapes against the robot planes: each moving shape's lowest point,
-  bounded from below by a few smooth terms (:mod:`optdesign.cell.shape_rows`).
+  bounded from below by a few smooth terms; against the keep-out volumes: a sphere chain on
+  a capsule enclosing each shape (:mod:`optdesign.cell.shape_rows`).
 
 The joint margins are not rows: they are the variable bounds ``cell.joint_bounds(model)``.
 The URDF shapes' self-collision has no smooth form here; plans using it are checked exactly.
@@ -32,7 +33,7 @@ from numpy.typing import NDArray
 
 from ..errors import InvalidInputError
 from .kinematics import symbolic_arm_points, symbolic_end_rotation
-from .shape_rows import shape_plane_rows
+from .shape_rows import shape_keepout_rows, shape_plane_rows
 
 __all__ = ["symbolic_constraints", "constraint_rows", "sphere_chain"]
 
@@ -86,6 +87,7 @@ def constraint_rows(cell: Any, model: Any, q: Any, inflation: float = 1.1) -> li
                 rows.append((pl.name, ca.dot(n, P[k] - p0) - pl.clearance - rad, 0.0, _INF))
     rows += shape_plane_rows(cell, model, q)
     rows += _keepout_rows(cell, P, inflation, ca)
+    rows += shape_keepout_rows(cell, model, q, inflation)
     if cell.marker_box is not None:
         for i, c in enumerate("xyz"):
             rows.append(("marker_box", marker[i], float(cell.marker_box.lower[i]),

@@ -251,3 +251,77 @@ def test_nlp_floor_rows_are_conservative_and_close_by_coal(name: str, tmp_path: 
     well_clear = (gaps[:, 0] >= COVER + 1e-6) & (gaps[:, 1] >= 1e-6)
     assert np.all(accepted[well_clear])
     assert well_clear.sum() > 40 and (~clear).sum() > 15  # neither side is vacuous
+
+
+#: Keep-out volumes in the cell's frame around the arm's base (a fixture box, a column).
+BOX_LO, BOX_HI = BASE_XYZ + [0.25, 0.1, -0.1], BASE_XYZ + [0.75, 0.6, 0.35]
+CYL_BASE, CYL_R, CYL_LEN = BASE_XYZ + [-0.55, -0.1, -0.3], 0.15, 1.2
+KEEP_CLEAR = 0.01
+
+
+def _keepout_file(tmp_path: Path, name: str) -> Path:
+    path = _robot_file(tmp_path, name)
+    path.write_text(path.read_text() + (
+        f'\n[[constraints.box]]\nname = "fixture"\nmin_m = {BOX_LO.tolist()}\nmax_m = {BOX_HI.tolist()}\n'
+        f'clearance_m = {KEEP_CLEAR}\n\n[[constraints.cylinder]]\nname = "column"\nbase_m = {CYL_BASE.tolist()}\n'
+        f'axis = [0, 0, 1]\nradius_m = {CYL_R}\nlength_m = {CYL_LEN}\nclearance_m = {KEEP_CLEAR}\n'))
+    return path
+
+
+def _coal_keepout_gaps(ref: Reference, row: np.ndarray, shapes: list[int]) -> np.ndarray:
+    """(2, S): coal's distance minus the clearance of each shape to the box and to the cylinder,
+    the volumes placed in the URDF's frame; -inf where coal's collide finds them touching."""
+    pin.updateGeometryPlacements(ref.model, ref.data, ref.geom, ref.gdata, ref.q(row))
+    back = ref.cell_from_world.inverse()
+    vols = [(coal.Box(*(BOX_HI - BOX_LO)), pin.SE3(np.eye(3), (BOX_LO + BOX_HI) / 2)),
+            (coal.Cylinder(CYL_R, CYL_LEN), pin.SE3(np.eye(3), CYL_BASE + [0, 0, CYL_LEN / 2]))]
+    out = np.empty((2, len(shapes)))
+    for v, (geo, M) in enumerate(vols):
+        W = back * M
+        tv = coal.Transform3s(W.rotation, W.translation)
+        for i, k in enumerate(shapes):
+            o, P = ref.geom.geometryObjects[k], ref.gdata.oMg[k]
+            ts = coal.Transform3s(P.rotation, P.translation)
+            if coal.collide(o.geometry, ts, geo, tv, coal.CollisionRequest(), coal.CollisionResult()):
+                out[v, i] = -np.inf
+            else:
+                out[v, i] = coal.distance(o.geometry, ts, geo, tv, coal.DistanceRequest(),
+                                          coal.DistanceResult()) - KEEP_CLEAR
+    return out
+
+
+@pytest.mark.parametrize("name", _arms(fast=("ur10",)))
+def test_shapes_against_keepouts_equal_coal(name: str, tmp_path: Path) -> None:
+    """The URDF shapes against a keep-out box and cylinder: the exact check's verdict and gaps are
+    coal's own on the shapes placed by pinocchio; the NLP's rows accept no pose coal rejects."""
+    ca = pytest.importorskip("casadi")
+    from optdesign.cell.shape_keepout import SLACK
+    from optdesign.cell.smooth import constraint_rows
+
+    model = load_robot(_keepout_file(tmp_path, name))
+    cell, meshes = model.cell, model.cell.self_collision.meshes
+    ref = Reference(name, model.joint_names)
+    moving = meshes.moving_indices  # the shapes any arm joint moves (the mount's too)
+    assert [ref.geom.geometryObjects[k].name for k in moving] == list(meshes.shape_names)
+    q = model.random_poses(100, np.random.default_rng(6))
+    ours = np.stack(cell.shape_keepout_gaps(model, q), axis=1)  # (m, 2, S)
+    want = np.array([_coal_keepout_gaps(ref, row, moving) for row in q])
+    hit = np.isinf(want)
+    assert np.array_equal(ours <= 0, want <= 0)
+    near = ~hit & (ours <= SLACK)  # coal was asked: its distance; else a lower bound of it
+    np.testing.assert_allclose(ours[near], want[near], rtol=0, atol=1e-6)
+    assert np.all(ours[~hit & ~near] <= want[~hit & ~near] + 1e-6)  # coal's GJK to ~1e-7 m
+    # the cell's columns take the worse of the capsules and the shapes
+    v = cell.violations(model, q)
+    for j, vol in enumerate(("fixture", "column")):
+        assert np.all(v.amounts[:, v.names.index(vol)] >= -ours[:, j].min(axis=1) - 1e-12)
+    assert np.array_equal(cell.feasible(model, q), v.feasible)
+    # the NLP's keep-out rows are conservative against coal's verdict
+    x = ca.SX.sym("q", model.n_joints)
+    rows = [r for r in constraint_rows(cell, model, x) if r[0] in ("fixture", "column")]
+    fn = ca.Function("g", [x], [ca.vertcat(*[e for _, e, _, _ in rows])])
+    lbg = np.array([r[2] for r in rows])
+    accepted = np.all(np.array(fn.map(q.shape[0])(q.T)).T >= lbg - 1e-9, axis=1)
+    shapes_clear = np.all(want > 0, axis=(1, 2))
+    assert not np.any(accepted & ~shapes_clear)
+    assert hit.any() and (~shapes_clear).sum() > 10 and accepted.sum() > 20  # neither side vacuous
