@@ -12,7 +12,10 @@ and read with ``getattr``:
 - ``cell.marker_box``: ``(min_xyz, max_xyz)`` (m, base frame) of the box the
   measured point must stay in, or None;
 - ``cell.tracker_position``: length-3 array (m, base frame), the position of
-  the measuring instrument (a laser tracker), or None.
+  the measuring instrument (a laser tracker), or None;
+- ``cell.keepouts``: keep-out volumes, each with ``name`` and ``kind`` ``"box"``
+  (``lower``, ``upper`` corners) or ``"cylinder"`` (``base`` centre of one end, unit
+  ``axis``, ``radius``, ``length``), m, base frame (:class:`optdesign.cell.KeepOut`).
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["pose_colours", "label_poses", "draw_sight_lines", "draw_floor", "draw_cell", "set_equal_3d"]
+__all__ = ["pose_colours", "label_poses", "draw_sight_lines", "draw_floor", "draw_cell", "draw_keepouts",
+           "set_equal_3d"]
 
 
 def pose_colours(n: int) -> list[Any]:
@@ -82,8 +86,49 @@ def draw_floor(ax: Any, pts: NDArray[np.float64]) -> None:
         ax.plot([-half, half], [t, t], [0, 0], color="0.6", lw=0.4, alpha=0.6)
 
 
+def _box_edges(lo: NDArray[np.float64], hi: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+    """The 12 edges (2, 3) of the axis-aligned box ``lo .. hi``."""
+    c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    return [np.stack([c[a], c[b]]) for a in range(8) for b in range(a + 1, 8)
+            if np.count_nonzero(c[a] != c[b]) == 1]
+
+
+def _cylinder_lines(base: NDArray[np.float64], axis: NDArray[np.float64], radius: float,
+                    length: float, k: int = 48) -> list[NDArray[np.float64]]:
+    """The two end circles (k + 1, 3) and four lines along the side (2, 3) of a cylinder."""
+    u = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    e1 = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(u, e1)
+    t = np.linspace(0.0, 2.0 * np.pi, k + 1)
+    ring = radius * (np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2)
+    top = base + length * u
+    sides = [np.stack([base + ring[i], top + ring[i]]) for i in range(0, k, k // 4)]
+    return [base + ring, top + ring, *sides]
+
+
+def draw_keepouts(ax: Any, cell: Any) -> list[NDArray[np.float64]]:
+    """The cell's keep-out boxes and cylinders as orange wireframes (each line's gid is
+    ``keepout:<name>``); return the points drawn."""
+    drawn: list[NDArray[np.float64]] = []
+    for i, vol in enumerate(getattr(cell, "keepouts", None) or ()):
+        if vol.kind == "box":
+            lines = _box_edges(np.asarray(vol.lower, dtype=float), np.asarray(vol.upper, dtype=float))
+        else:
+            lines = _cylinder_lines(np.asarray(vol.base, dtype=float), np.asarray(vol.axis, dtype=float),
+                                    float(vol.radius), float(vol.length))
+        for j, seg in enumerate(lines):
+            (ln,) = ax.plot(*seg.T, color="tab:orange", lw=1.0,
+                            label="keep-out volumes" if i == 0 and j == 0 else None)
+            ln.set_gid(f"keepout:{vol.name}")
+        ax.text(*lines[0][0], f"  {vol.name}", fontsize=7, color="tab:orange")
+        drawn.append(np.concatenate(lines))
+    return drawn
+
+
 def draw_cell(ax: Any, cell: Any, pts: NDArray[np.float64]) -> list[NDArray[np.float64]]:
-    """Draw the cell's planes, marker box and tracker (whatever it has); return the points drawn."""
+    """Draw the cell's planes, keep-out volumes, marker box and tracker (whatever it has);
+    return the points drawn."""
     drawn: list[NDArray[np.float64]] = []
     centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
     half = 0.6 * float(max(np.ptp(pts, axis=0).max(), 1e-3))
@@ -94,16 +139,14 @@ def draw_cell(ax: Any, cell: Any, pts: NDArray[np.float64]) -> list[NDArray[np.f
         corners = _square(foot, nn, half)
         _patch(ax, corners, "tab:red", 0.10, "cell planes" if i == 0 else None)
         drawn.append(corners)
+    drawn += draw_keepouts(ax, cell)
     box = getattr(cell, "marker_box", None)
     if box is not None:
         lo, hi = (np.asarray(b, dtype=float) for b in box)
-        c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-        for a in range(8):
-            for b in range(a + 1, 8):
-                if np.count_nonzero(c[a] != c[b]) == 1:  # the 12 edges
-                    ax.plot(*np.stack([c[a], c[b]]).T, color="tab:green", lw=1.0, ls="--",
-                            label="marker box" if (a, b) == (0, 1) else None)
-        drawn.append(c)
+        edges = _box_edges(lo, hi)
+        for j, seg in enumerate(edges):
+            ax.plot(*seg.T, color="tab:green", lw=1.0, ls="--", label="marker box" if j == 0 else None)
+        drawn.append(np.concatenate(edges))
     tracker = getattr(cell, "tracker_position", None)
     if tracker is not None:
         t = np.asarray(tracker, dtype=float).reshape(3)

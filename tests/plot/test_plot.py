@@ -292,3 +292,31 @@ def test_a_failed_picture_write_keeps_the_old_file(tmp_path: Path, monkeypatch: 
     plot_std(model, plan, out)
     assert mpimg.imread(out).shape[0] > 100  # a good write replaces it
     assert out.stat().st_mode & 0o777 == 0o640  # and keeps the file's permissions
+
+
+def test_poses_3d_draws_the_keepouts_where_they_are(tmp_path: Path) -> None:
+    """The fixture box and the tripod cylinder of the FANUC cell: the box's lines are its 12 edges
+    (each along one axis, the corners its min/max); the cylinder's lines lie on its surface, from
+    one end's plane to the other's."""
+    model = load_example("fanuc-lrmate200id-cell")
+    vols = {v.name: v for v in model.cell.keepouts}
+    assert {v.kind for v in vols.values()} == {"box", "cylinder"}
+    plan = Plan(model.cell.sample_feasible(model, 12, np.random.default_rng(0)), model.joint_names)
+    ax = plot_poses(model, plan, tmp_path / "cell.png").figure.axes[0]
+    assert "keep-out volumes" in [t.get_text() for t in ax.get_legend().texts]
+    for name, vol in vols.items():
+        lines = [np.array(ln.get_data_3d()).T for ln in ax.lines if ln.get_gid() == f"keepout:{name}"]
+        assert lines, name
+        pts = np.concatenate(lines)
+        if vol.kind == "box":
+            assert len(lines) == 12
+            assert np.allclose(pts.min(axis=0), vol.lower) and np.allclose(pts.max(axis=0), vol.upper)
+            for seg in lines:  # an edge: two corners differing in one coordinate
+                assert np.count_nonzero(~np.isclose(seg[0], seg[1])) == 1
+                assert np.all(np.isclose(seg, vol.lower) | np.isclose(seg, vol.upper))
+        else:
+            h = (pts - vol.base) @ vol.axis
+            radial = np.linalg.norm(pts - vol.base - h[:, None] * vol.axis, axis=1)
+            np.testing.assert_allclose(radial, vol.radius, atol=1e-9)
+            assert np.allclose(h.min(), 0.0) and np.allclose(h.max(), vol.length)
+            assert np.all(np.isclose(h, 0.0) | np.isclose(h, vol.length))  # circles at the ends, sides end there
