@@ -221,12 +221,15 @@ def hull_capsule(geometry: Any) -> tuple[NDArray[np.float64], NDArray[np.float64
     return a, b, r + swept
 
 
-def shape_keepout_rows(cell: Any, model: Any, q: Any, inflation: float) -> list[tuple[str, Any, float, float]]:
+def shape_keepout_rows(cell: Any, model: Any, q: Any, inflation: float,
+                       sphere_chain: Any) -> list[tuple[str, Any, float, float]]:
     """The rows ``(volume, squared distance, (R + clearance)^2, inf)`` of the balls of a sphere
-    chain on each moving URDF shape's enclosing capsule, for every keep-out volume."""
-    import casadi as ca
+    chain on each moving URDF shape's enclosing capsule, for every keep-out volume.
 
-    from .smooth import sphere_chain
+    ``sphere_chain(length, radius, inflation) -> (count, ball radius)``: the chain of
+    :func:`optdesign.cell.smooth.sphere_chain`.
+    """
+    import casadi as ca
 
     sc = cell.self_collision
     if sc is None or sc.meshes is None or not cell.keepouts:

@@ -87,7 +87,7 @@ def constraint_rows(cell: Any, model: Any, q: Any, inflation: float = 1.1) -> li
                 rows.append((pl.name, ca.dot(n, P[k] - p0) - pl.clearance - rad, 0.0, _INF))
     rows += shape_plane_rows(cell, model, q)
     rows += _keepout_rows(cell, P, inflation, ca)
-    rows += shape_keepout_rows(cell, model, q, inflation)
+    rows += shape_keepout_rows(cell, model, q, inflation, sphere_chain)
     if cell.marker_box is not None:
         for i, c in enumerate("xyz"):
             rows.append(("marker_box", marker[i], float(cell.marker_box.lower[i]),
