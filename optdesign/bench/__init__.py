@@ -13,6 +13,7 @@ Sections (each a module with ``NAME``, ``TITLE``, ``run(ctx) -> dict`` and
 * ``speed``   - auto and select against independent references (benchmarks/references/)
 * ``cells``   - measuring cells: feasible plans, efficiency against the feasible-set bound
 * ``sequential`` - augmenting measured poses, priors, fewest poses for a target, task accuracy
+* ``cells_real`` - real-URDF arms on a floor: time, efficiency, poses an independent check rejects
 
 Each section writes ``results/NAME.json``; ``REPORT.md`` is regenerated from every
 JSON file present, so ``--only NAME`` refreshes one section and keeps the rest.
@@ -49,7 +50,7 @@ __all__ = ["SECTIONS", "run_suite", "main", "default_out_dir", "checkout_dir", "
            "write_report"]
 
 SECTIONS = ("table1", "fig1", "ladder", "scaling", "spatial", "peers", "ordering", "speed", "cells",
-            "sequential")
+            "sequential", "cells_real")
 
 
 def default_out_dir(now: float | None = None, base: Path | None = None) -> Path:

@@ -9,8 +9,9 @@ first body turning about the floor's normal against a coal ``Halfspace``, the jo
 the tip and the marker against the floor). A row: arm, poses, status, D-efficiency against
 the design's bound, seconds (and the multiple of the baseline), violating poses.
 
-Self-contained: :func:`run_rows` and :func:`markdown_rows` are not yet called by the
-``cells`` section's runner; they take its :class:`~optdesign.bench.common.Context`.
+The section ``cells_real`` of the suite (:func:`run`, :func:`markdown`): every arm at 20
+poses; a quick run skips it (a design on real meshes takes minutes), saying so in its report.
+Without example-robot-data or pinocchio + coal the section says what is missing.
 """
 
 from __future__ import annotations
@@ -21,7 +22,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ARMS", "run_rows", "markdown_rows", "independent_violations"]
+__all__ = ["NAME", "TITLE", "ARMS", "run", "markdown", "run_rows", "markdown_rows", "independent_violations"]
+
+NAME = "cells_real"
+TITLE = "Real-URDF cells: example-robot-data arms on a floor, plans checked by pinocchio + coal alone"
 
 #: arm -> (URDF, SRDF, base link, tip link) under example-robot-data's robots folder
 ARMS = {
@@ -147,3 +151,31 @@ def markdown_rows(rows: list[dict[str, Any]]) -> str:
     return md_table(["arm (floor cell)", "poses", "status", "D-eff", "s", "x baseline", "violating poses"],
                     [[r["arm"], r["m"], r["status"], fmt(r["d_eff"], ".4f"), fmt(r["seconds"], ".2f"),
                       fmt(r["x_baseline"], ".0f"), r["violating"]] for r in rows])
+
+
+def run(ctx: Any) -> dict[str, Any]:
+    """The section's data: a row per arm of :data:`ARMS` (20 poses), none in a quick run."""
+    import importlib.util
+
+    out: dict[str, Any] = {"name": NAME, "rows": [], "skipped": []}
+    if ctx.quick:
+        out["skipped"].append("every arm: a quick run (a design on the real meshes takes minutes)")
+        return out
+    missing = [m for m in ("pinocchio", "coal") if importlib.util.find_spec(m) is None]
+    if missing or _share() is None:
+        out["skipped"].append("every arm: needs " + ", ".join(missing + ([] if _share() else ["example-robot-data"])))
+        return out
+    for arm in ARMS:
+        ctx.log(f"  cells_real: {arm}")
+        out["rows"] += run_rows(ctx, arms=(arm,))
+    return out
+
+
+def markdown(d: dict[str, Any], baseline_s: float) -> str:
+    """The section's report: the skipped parts, then the table."""
+    lines = [f"- skipped {s}" for s in d["skipped"]]
+    if d["rows"]:
+        lines += ["", "D plans by `exchange` (seed 0) in a floor cell (clearance 0.02 m, "
+                  "`use_collision_geometry`, the arm's SRDF); violating poses: by pinocchio + coal alone "
+                  "(must be 0).", "", markdown_rows(d["rows"])]
+    return "\n".join(lines).strip() + "\n"

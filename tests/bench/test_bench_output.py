@@ -128,3 +128,19 @@ def test_try_select_is_seeded_so_a_row_is_the_same_in_every_run():
     assert a["log_det"] == b["log_det"] and a["bound"] == b["bound"]
     ref = optdesign.select(blocks, 8, criterion="D", seed=7)
     assert a["log_det"] == logdet_of(blocks, np.asarray(ref.indices))
+
+
+def test_cells_real_section_skips_a_quick_run_and_tables_its_rows():
+    """The real-URDF section is one of the suite's; a quick run has no row but says why; a full
+    run's rows (arm, poses, status, D-eff, s, x baseline, violating poses) reach the table."""
+    from types import SimpleNamespace
+
+    from optdesign.bench import cells_real
+
+    assert "cells_real" in bench.SECTIONS and bench._module("cells_real").NAME == "cells_real"
+    quick = cells_real.run(SimpleNamespace(quick=True, log=lambda msg: None))
+    assert quick["rows"] == [] and "quick run" in cells_real.markdown(quick, 1e-3)
+    row = {"arm": "ur10", "m": 20, "status": "converged", "d_eff": 0.95296, "seconds": 65.48,
+           "x_baseline": 121790.0, "violating": 0}
+    table = cells_real.markdown({"rows": [row], "skipped": []}, 1e-3)
+    assert "| ur10 | 20 | converged | 0.9530 | 65.48 | 121790 | 0 |" in table
