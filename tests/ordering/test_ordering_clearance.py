@@ -125,3 +125,29 @@ def test_advancement_by_default_where_it_pays() -> None:
     ch = MoveChecker(capsules, q, motion_of(capsules))
     ch._check([(0, 1)])
     assert ch._gaps is not None
+
+
+def _dense_truth(model: optdesign.KinematicModel, qa: np.ndarray, qb: np.ndarray, fine: int) -> np.ndarray:
+    """Whether each move is safe at ``fine`` times the fixed step's samples, by the cell's exact
+    check of its collision parts: the motion itself, sampled far below the step."""
+    from optdesign.ordering.safe import _samples
+
+    safe, lev, step = safety_of(model), lever_arms(model), check_step_m(model)
+    n = fine * (_samples(qb - qa, lev, step) + 1)
+    return np.array([bool(safe(model, a + np.linspace(0, 1, k + 1)[1:-1, None] * (b - a)).all())
+                     for a, b, k in zip(qa, qb, n)])
+
+
+@pytest.mark.parametrize("name, k", [("ur5-cell", 12),
+                                     pytest.param("fanuc-lrmate200id-cell", 40, marks=pytest.mark.slow)])
+def test_both_move_checks_equal_the_densely_sampled_motion(name: str, k: int) -> None:
+    """Advancement and the fixed step against an independent truth: the straight motion sampled 4
+    times finer than the step, each sample checked exactly (the FANUC cell: keep-out volumes and
+    the base column)."""
+    model = _model(name)
+    safe, lev, step, (gaps, gap_lev) = _checks(model)
+    qa, qb = _moves(model, k, k // 3, np.random.default_rng(5))  # some between arbitrary poses
+    truth = _dense_truth(model, qa, qb, 4)
+    assert truth.any() and not truth.all()
+    np.testing.assert_array_equal(segments_safe(model, safe, qa, qb, lev, step), truth)
+    np.testing.assert_array_equal(segments_clear(model, gaps, gap_lev, qa, qb, lev, step, feasible=safe), truth)
