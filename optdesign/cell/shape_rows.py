@@ -38,9 +38,9 @@ from numpy.typing import NDArray
 __all__ = ["COVER", "shape_plane_rows", "shape_keepout_rows", "shape_links", "cover_points", "hull_capsule"]
 
 #: m: the largest distance from a mesh's hull vertex to the chosen point standing for it.
-COVER = 0.015
+COVER = 0.03
 #: Most points kept per mesh (the cover is then coarser than COVER).
-MAX_POINTS = 160
+MAX_POINTS = 48
 #: m: largest misfit of a shape's placement as the joint frame times a constant transform.
 _RIGID = 1e-6
 _EPS = 1e-12
