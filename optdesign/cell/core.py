@@ -126,7 +126,7 @@ class Cell:
         the station nearest to its marker, the one that measures it.
     self_collision : SelfCollision or None
     keepouts : tuple of KeepOut
-        Boxes and cylinders the moving capsules keep clear of.
+        Boxes and cylinders the moving capsules (and URDF shapes, when checked) keep clear of.
     """
 
     skeleton: Skeleton
