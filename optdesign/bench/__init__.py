@@ -15,6 +15,7 @@ Sections (each a module with ``NAME``, ``TITLE``, ``run(ctx) -> dict`` and
 * ``sequential`` - augmenting measured poses, priors, fewest poses for a target, task accuracy
 * ``calibration`` - identify and compensate speed, identified vs reported std, the outlier test, validation poses
 * ``tracker`` - laser-tracker noise: tracker-aware vs isotropic plan, one vs two stations, chosen vs nearest station
+* ``cells_real`` - real-URDF arms on a floor: time, efficiency, poses an independent check rejects
 
 Each section writes ``results/NAME.json``; ``REPORT.md`` is regenerated from every
 JSON file present, so ``--only NAME`` refreshes one section and keeps the rest.
@@ -51,7 +52,7 @@ __all__ = ["SECTIONS", "run_suite", "main", "default_out_dir", "checkout_dir", "
            "write_report"]
 
 SECTIONS = ("table1", "fig1", "ladder", "scaling", "spatial", "peers", "ordering", "speed", "cells",
-            "sequential", "calibration", "tracker")
+            "sequential", "calibration", "tracker", "cells_real")
 
 
 def default_out_dir(now: float | None = None, base: Path | None = None) -> Path:
