@@ -184,3 +184,47 @@ def large_candidates(robots: tuple[str, ...] = ("ur5", "irb120"),
                     f"log det {row['log_det']:.3f}, eff {row['d_eff']:.4f}")
             rows.append(row)
     return rows
+
+
+def large_relaxations(robot: str = "ur5", sizes: tuple[int, ...] = (10 ** 5, 10 ** 6),
+                      tol: float = 1e-6, seed: int = 0, max_passes: int = 200,
+                      log: Any = None) -> list[dict[str, Any]]:
+    """The two relaxations over many candidates from the same start, per N: CPU time, passes
+    over all candidates, inner iterations (Newton steps; REX: pair steps), KW gap, value.
+
+    Both start from the relaxation of the first ``N / 10`` candidates (as in ``select``) and
+    stop at the KW gap ``tol`` (REX also after ``max_passes`` passes). CPU time
+    (``time.process_time``): the machine may be shared.
+    """
+    from .. import criteria as C
+    from .. import load_example
+    from .._threads import single_blas_thread
+    from ..candidates import large, pipeline, relax, rex
+    from ..candidates.scaling import Scale
+
+    model = load_example(robot)
+    B_all = model.weighted_jacobian(model.random_poses(max(sizes), np.random.default_rng(seed)))
+    rows = []
+    for N in sizes:
+        B = B_all[:N]
+        p = B.shape[2]
+        M_all = large.information_sum(B)
+        c = float(np.sqrt(p / (np.trace(M_all) / N)))
+        S0 = pipeline._subsample(N)
+        w0 = relax.relax(Scale(c, p).blocks(B[:S0.size]), C.D, tol=tol).weights
+        B32 = large.as_float32(B)
+        for name, fn in (("newton", large.relax_large), ("rex", rex.rex)):
+            c0 = time.process_time()
+            cap = 4000 if name == "newton" else max_passes
+            with single_blas_thread():          # as in select: spinning BLAS threads cost CPU
+                lr = fn(B, c, C.D, np.ones(p), tol, cap, S0, w0, None, B32)
+            row = {"robot": robot, "N": N, "method": name, "cpu_s": time.process_time() - c0,
+                   "passes": lr.rounds, "inner_iterations": lr.relax.iterations,
+                   "kw_gap": lr.relax.gap, "value": lr.relax.value, "dropped": lr.dropped,
+                   "converged": lr.relax.converged}
+            if log is not None:
+                log(f"  relaxation {name}: N = {N}: {row['cpu_s']:.1f} s CPU, {lr.rounds} passes, "
+                    f"gap {lr.relax.gap:.2e}")
+            rows.append(row)
+        del B32
+    return rows

@@ -314,6 +314,11 @@ _LARGE_SIZE = 2
 LARGE_STARTS, SUB_REFINED = 1, 2
 #: The subsample is the first N / SUB_FRACTION candidates (at least ``large.SUBSAMPLE``).
 SUB_FRACTION = 10
+#: The relaxation over many candidates: ``"newton"`` (column generation with the barrier
+#: Newton method on a working set, :func:`.large.relax_large`) or ``"rex"`` (the randomised
+#: exchange, :func:`.rex.rex`). Both stop at the same KW gap; on UR5 blocks (p = 25, r = 3)
+#: the column generation was the faster (``optdesign.bench.scaling.large_relaxations``).
+LARGE_RELAXATION = "newton"
 #: Distinct start results refined over the whole pool (the ordinary pipeline refines 2): the
 #: refined optimum depends on the start more than on the start's own value.
 LARGE_REFINED = 4
@@ -353,13 +358,18 @@ def _relaxed_large(B: Array, scale: Scale, crit: Criterion, scales: Array,
     key = None
     if prior_k is None:
         key = (fp, B.shape, crit, np.asarray(scales, dtype=float).tobytes(),
-               st.tol, st.max_iter, scale.c)
+               st.tol, st.max_iter, scale.c, LARGE_RELAXATION)
         hit = _LARGE.pop(key, None)
         if hit is not None:
             _LARGE[key] = hit
             return hit
     B32 = as_float32(B)                 # 300 MB at 10^6 UR5 blocks, for this call only
-    lr = relax_large(B, scale.c, crit, scales, st.tol, st.max_iter, S0, w0, prior_k, B32)
+    if LARGE_RELAXATION == "rex":
+        from .rex import rex
+
+        lr = rex(B, scale.c, crit, scales, st.tol, st.max_iter, S0, w0, prior_k, B32)
+    else:
+        lr = relax_large(B, scale.c, crit, scales, st.tol, st.max_iter, S0, w0, prior_k, B32)
     lr.relax.weights.setflags(write=False)
     fig = {crit: (lr.relax.value, lr.relax.sens_max)}
     for other in REPORTED:
