@@ -10,17 +10,22 @@ sensitivity at the weights found, and the most violating ones join T. A pass is 
 candidates within :data:`F32_MARGIN` of the largest sensitivity are recomputed in float64,
 so the certificate's figure is exact.
 
-Screening (D, no prior)
------------------------
-For weights w with ``M = M(w)``, ``d_i = trace(M^-1 A_i)`` and ``eps = max_i d_i - p``,
-no candidate with ``d_i < H(eps) = p (1 + eps/2 - sqrt(eps (4 + eps - 4/p)) / 2)`` can
-support a D-optimal design (Harman & Pronzato 2007, for blocks of any rank r). Proof:
-with an optimal ``M*`` and ``Z = M^-1/2 M* M^-1/2``, ``trace Z = sum_j w*_j d_j <= p +
-eps`` and ``trace Z^-1 = sum_j w_j d_j(w*) <= p`` (the equivalence theorem), so the
-smallest eigenvalue t of Z satisfies ``1/t + (p-1)^2 / (p + eps - t) <= p``, i.e. ``t >=
-H(eps) / p``; a support point i of ``w*`` has ``p = d_i(w*) = trace(Z^-1 M^-1/2 A_i
-M^-1/2) <= d_i / t``. The optimum over the candidates kept is therefore the optimum over
-all of them, and so is its certificate: dropped candidates never need another pass.
+Screening (D, with or without a prior)
+--------------------------------------
+For weights w with ``N = P + M(w)`` (P the prior's share, zero without one), ``d_i =
+trace(N^-1 A_i)``, ``t0 = trace(N^-1 P)`` and ``eps = max_i d_i + t0 - p``, no candidate
+with ``d_i < H(eps) - t0``, ``H(eps) = p (1 + eps/2 - sqrt(eps (4 + eps - 4/p)) / 2)``, can
+support a D-optimal design (Harman & Pronzato 2007 without a prior, for blocks of any rank
+r; the prior adds the ``- t0``). Proof: with an optimal ``N* = P + M(w*)``, ``rho* =
+trace(N*^-1 M(w*)) = p - trace(N*^-1 P)`` and ``Z = N^-1/2 N* N^-1/2``, ``trace Z = t0 +
+sum_j w*_j d_j <= p + eps`` and ``trace Z^-1 = trace(N*^-1 P) + sum_j w_j d_j(w*) <=
+trace(N*^-1 P) + rho* = p`` (the equivalence theorem: ``d_j(w*) <= rho*``), so the smallest
+eigenvalue t of Z satisfies ``1/t + (p-1)^2 / (p + eps - t) <= p``, i.e. ``t >= H(eps) /
+p``; a support point i of ``w*`` has ``rho* = d_i(w*) = trace(Z^-1 N^-1/2 A_i N^-1/2) <=
+d_i / t``, and ``trace(N*^-1 P) <= t0 / t``, so ``d_i >= t p - t0 >= H(eps) - t0``. The
+optimum over the candidates kept is therefore the optimum over all of them, and so is its
+certificate: dropped candidates never need another pass. (No such bound is used for the
+linear criteria: the ordering ``N* >= t N`` does not order ``N*^-1 W N*^-1``.)
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ from .certificate import prior_block
 from .relax import SUPPORT_REL, RelaxOutcome, chol_inv, information, kw_threshold, relax
 
 __all__ = ["LARGE_N", "SUBSAMPLE", "LargeRelax", "information_sum", "sensitivities",
-           "screen_threshold", "fingerprint", "scan", "as_float32", "relax_large", "figures_large"]
+           "screen_threshold", "screen_keep", "fingerprint", "scan", "as_float32", "relax_large", "figures_large"]
 
 Array = NDArray[np.float64]
 Index = NDArray[np.int64]
@@ -153,10 +158,18 @@ def _exact_max(B: Array, c: float, F: Array, idx: Index, s32: NDArray[np.float32
     return float(np.einsum("ij,ij->i", X, X).reshape(near.size, -1).sum(axis=1).max())
 
 
-def screen_threshold(smax: float, p: int) -> float:
-    """H(eps) of the screening (module docstring), ``eps = smax - p``; 0 when ``smax <= p``."""
+def screen_threshold(smax: float, p: int, t0: float = 0.0) -> float:
+    """``H(eps) - t0`` of the screening (module docstring), ``eps = smax - p`` (``smax``
+    with the prior's term t0); ``p - t0`` when ``smax <= p``."""
     eps = max(float(smax) - p, 0.0)
-    return float(p * (1.0 + eps / 2.0 - np.sqrt(eps * (4.0 + eps - 4.0 / p)) / 2.0))
+    return float(p * (1.0 + eps / 2.0 - np.sqrt(eps * (4.0 + eps - 4.0 / p)) / 2.0)) - float(t0)
+
+
+def screen_keep(s: NDArray[np.float32], smax: float, p: int, t0: float) -> NDArray[np.bool_]:
+    """The candidates the screening keeps (float32 sensitivities ``s``: a margin of
+    :data:`F32_MARGIN` of H in their favour)."""
+    H = screen_threshold(smax, p)
+    return s >= H - t0 - F32_MARGIN * H
 
 
 def _state(B: Array, c: float, T: Index, wT: Array, crit: Criterion, scales: Array,
@@ -181,13 +194,13 @@ def relax_large(B: Array, c: float, crit: Criterion, scales: Array, tol: float, 
 
     ``T``, ``wT``: the first working set and its weights (a subsample's relaxation, solved
     to ``tol`` on T). Rounds: one pass over the kept candidates; stop when the KW gap over
-    them is at most ``tol``; else screen (D without a prior), add the :data:`ADD` most
+    them is at most ``tol``; else screen (D), add the :data:`ADD` most
     violating candidates to the support of wT, and relax again on T from wT. ``B32``: the
     float32 copy of B for the passes (:func:`as_float32`).
     """
     N, r, p = B.shape
     Bs = B if B32 is None else B32
-    screen = crit.name == "D" and prior_k is None
+    screen = crit.name == "D"
     alive = np.arange(N)
     iters, dropped, rnd = 0, 0, 0
     inner = max(1e-3, 0.5 * tol)
@@ -209,7 +222,7 @@ def relax_large(B: Array, c: float, crit: Criterion, scales: Array, tol: float, 
             converged = gap <= 10 * max(tol, 1e-12)
             break
         if screen:
-            keep = s >= screen_threshold(smax, p) * (1.0 - F32_MARGIN)
+            keep = screen_keep(s, smax, p, t0)
             keep[np.searchsorted(alive, T)] = True    # T's columns stay (alive holds T)
             dropped += int(alive.size - keep.sum())
             alive, s = alive[keep], s[keep]

@@ -16,7 +16,7 @@ alpha changes ``log det N`` by ``sum_j log(1 + alpha lambda_j)`` (D) and ``trace
 (linear, V the eigenvectors), both concave in alpha to maximise on ``[-w_l, w_k]``: a
 safeguarded Newton iteration on the scalar derivative. ``N^-1`` follows every step by the
 Woodbury update (recomputed exactly at every pass). The prior's fixed part P enters ``N``.
-Screening (D without a prior) is the same as the column generation's (:mod:`.large`).
+Screening (D, with or without a prior) is the same as the column generation's (:mod:`.large`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from .._threads import with_single_blas_thread
 from ..criteria import Criterion
 from .certificate import prior_block
-from .large import F32_MARGIN, LargeRelax, screen_threshold, sensitivities
+from .large import F32_MARGIN, LargeRelax, screen_keep, sensitivities
 from .relax import RelaxOutcome, chol_inv, information
 
 __all__ = ["rex", "pair_step", "GAMMA"]
@@ -167,7 +167,7 @@ def rex(B: Array, c: float, crit: Criterion, scales: Array, tol: float, max_iter
     rng = np.random.default_rng(0) if rng is None else rng
     Bs = B if B32 is None else B32
     Wm = _linear_weight(crit, scales, p)
-    screen = crit.name == "D" and prior_k is None
+    screen = crit.name == "D"
     w = np.zeros(N)
     w[T] = np.asarray(wT, dtype=float) / float(np.sum(wT))
     alive = np.arange(N)
@@ -197,7 +197,7 @@ def rex(B: Array, c: float, crit: Criterion, scales: Array, tol: float, max_iter
             break
         it += 1
         if screen:
-            keep = s >= screen_threshold(smax, p) * (1.0 - F32_MARGIN)
+            keep = screen_keep(s, smax, p, t0)
             keep[np.searchsorted(alive, supp)] = True
             dropped += int(alive.size - keep.sum())
             alive, s = alive[keep], s[keep]

@@ -62,6 +62,37 @@ def test_screening_never_drops_a_support_point_of_the_optimum(ur5_blocks) -> Non
     assert lg.screen_threshold(p - 1.0, p) == pytest.approx(p)
 
 
+def test_screening_under_a_prior_never_drops_a_support_point(ur5_blocks, small_thresholds) -> None:
+    # With a prior P (here the information of 8 other poses, per new pose of k = 10) the
+    # threshold is H(eps) - trace(N^-1 P); the optimal support comes from Clarabel's solve
+    # of max log det(P + M(w)), independent of the Newton code.
+    Bn, sc = scaling.normalise(ur5_blocks[:400])
+    p = Bn.shape[2]
+    P = sc.information(C.information_matrix(ur5_blocks[3000:3008])) / 10.0
+    cv = rx.relax_cvxpy(Bn, C.D, prior=P)
+    support = np.flatnonzero(cv.weights > 1e-4 * cv.weights.max())
+    dropped_any = False
+    weights = [_multiplicative(Bn, it) for it in (3, 40)]
+    weights += [rx.relax(Bn, C.D, tol=tol, max_iter=it, prior=P).weights
+                for tol, it in ((1e-1, 30), (1e-2, 60), (1e-4, 2000))]
+    for w in weights:
+        Ni = np.linalg.inv(P + np.einsum("k,kri,krj->ij", w, Bn, Bn))
+        d = np.einsum("kri,ij,krj->k", Bn, Ni, Bn)
+        t0 = float(np.trace(Ni @ P))
+        H = lg.screen_threshold(d.max() + t0, p, t0)
+        assert d[support].min() >= H
+        dropped_any |= bool(np.any(d < H))
+        # Without the prior's term the threshold would be higher: the prior makes it looser.
+        assert H <= lg.screen_threshold(d.max() + t0, p)
+    assert dropped_any
+    # The chunked relaxation with the prior screens, and reaches Clarabel's optimum.
+    T = np.arange(150)
+    w0 = rx.relax(Bn[T], C.D, tol=1e-3, prior=P).weights
+    lr = lg.relax_large(ur5_blocks[:400], sc.c, C.D, np.ones(p), 1e-7, 4000, T, w0, prior_k=P)
+    assert lr.dropped > 0 and lr.relax.gap <= 1e-7
+    assert lr.relax.value == pytest.approx(cv.value, abs=1e-5)
+
+
 def test_large_relaxation_matches_the_full_one_and_clarabel(ur5_blocks, small_thresholds) -> None:
     B = ur5_blocks[:3000]
     Bn, sc = scaling.normalise(B)
