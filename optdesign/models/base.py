@@ -31,6 +31,8 @@ _KEEP: Any = object()
 
 #: Tolerance (radians or metres) when checking that a pose is inside the joint limits.
 LIMIT_TOL = 1e-9
+#: Poses per chunk of :meth:`RobotModel.weighted_jacobian` on many poses (a UR5 chunk is 10 MB).
+WEIGHTED_CHUNK = 16_384
 
 
 def check_limits(lower: Any, upper: Any, joint_names: tuple[str, ...], joint_types: tuple[str, ...],
@@ -245,6 +247,23 @@ class KinematicModel(ABC):
         constant per-row noise each row is divided by its std; with a pose-dependent noise
         model (:attr:`noise_model`) each pose's block is ``R_k^{-1/2} J_k``.
         """
+        qa = np.asarray(q, dtype=float)
+        if qa.ndim != 2 or qa.shape[0] <= WEIGHTED_CHUNK:
+            return self._weighted_block(qa)
+        # Chunks of poses written into the one output: the whole Jacobian and its whitened
+        # copy never coexist (at 10^6 UR5 poses that was 1.2 GB for a 0.6 GB result).
+        out: NDArray[np.float64] | None = None
+        m = qa.shape[0]
+        for s in range(0, m, WEIGHTED_CHUNK):
+            blk = self._weighted_block(qa[s:s + WEIGHTED_CHUNK])
+            if out is None:
+                out = np.empty((m,) + blk.shape[1:])
+            out[s:s + blk.shape[0]] = blk
+        assert out is not None
+        return out
+
+    def _weighted_block(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`weighted_jacobian` of a few poses (one chunk)."""
         W = self.whitening(q)
         if W is None:
             return self.jacobian(q) / self.noise_std[None, :, None]
