@@ -66,6 +66,11 @@ def run(ctx: Context) -> dict[str, Any]:
         out["candidates"].append(row)
     out["pattern"] = [_pattern_timing(model, 5 if ctx.quick else 25)
                       for model in (base, planar_robot(12))]
+    if ctx.quick:
+        out["large"] = large_candidates(("ur5",), (10 ** 4, 6 * 10 ** 4), k=20, k_after=30,
+                                        seed=ctx.seed, baseline_max=0, log=ctx.log)
+    else:
+        out["large"] = large_candidates(seed=ctx.seed, log=ctx.log)
     return out
 
 
@@ -126,7 +131,26 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
             m = d["pattern_measured"]
             lines += ["", f"_pattern_plan measured {m['generated']} (load average {m['load_avg_1min']:.1f}): "
                       f"{m['note']}._"]
+    if d.get("large"):
+        lines += ["", _large_markdown(d["large"], baseline_s)]
     return "\n".join(lines)
+
+
+def _large_markdown(rows: list[dict[str, Any]], baseline_s: float) -> str:
+    """The table of :func:`large_candidates` rows."""
+    head = ("**Many candidates** (`select(B, k, \"D\")` on N random poses' blocks, k = "
+            f"{rows[0]['k']} then {rows[0]['k_after']}; CPU times (`time.process_time`), the "
+            "Jacobian apart; peak memory beyond the poses (tracemalloc), from the Jacobian to "
+            "the first plan; the candidates of a smaller N are the first ones of the "
+            "larger, so log det never drops as N grows; `x ordinary` = CPU of the ordinary "
+            "pipeline (no chunks, no screening) / this one, same blocks):")
+    body = [[r["robot"], r["N"], fmt(r["jacobian_cpu_s"], ".2f"), fmt(r["select_cpu_s"], ".2f"),
+             times_baseline(r["select_cpu_s"], baseline_s), fmt(r["after_cpu_s"], ".2f"),
+             f"{r['log_det']:.3f}", fmt(r["d_eff"]), f"{r['kw_gap']:.1e}", r["dropped"],
+             fmt(r["peak_gb"], ".2f"), fmt(r.get("cpu_ratio"), ".2f")] for r in rows]
+    return "\n".join([head, "", md_table(
+        ["robot", "N", "Jacobian s", "first k s", "x evaluate", "later k s", "log det", "D-eff",
+         "KW gap", "dropped", "peak GB", "x ordinary"], body)])
 
 
 def large_candidates(robots: tuple[str, ...] = ("ur5", "irb120"),
@@ -135,10 +159,12 @@ def large_candidates(robots: tuple[str, ...] = ("ur5", "irb120"),
                      log: Any = None) -> list[dict[str, Any]]:
     """``select`` on N random candidate blocks per robot and N: one row each, self-contained.
 
-    Per row: wall and CPU time of the first call (k) and of a second call (``k_after``, the
+    Per row: CPU time of the Jacobian of the N poses (``jacobian_cpu_s``), of the first call
+    (k, ``select_cpu_s``; ``cpu_s`` with the Jacobian) and of a second call (``k_after``, the
     relaxation then comes from the cache), log det, D-efficiency against select's own bound,
     the KW gap of the relaxation, candidates dropped by the screening, and the peak memory
-    *beyond the input blocks* (tracemalloc: numpy's buffers are traced). The candidates of a
+    *beyond the poses* from the Jacobian to the first plan (tracemalloc: numpy's buffers are
+    traced; ``blocks_gb`` of it is the blocks themselves). The candidates of a
     smaller N are the first ones of the larger (nested sets), so ``log_det`` must not drop
     as N grows. Up to ``baseline_max`` the ordinary pipeline (no chunking, no screening: the
     code before the large path) runs in the same process on the same blocks, and the row gives
@@ -152,16 +178,21 @@ def large_candidates(robots: tuple[str, ...] = ("ur5", "irb120"),
     rows: list[dict[str, Any]] = []
     for robot in robots:
         model = load_example(robot)
-        q = model.random_poses(max(sizes), np.random.default_rng(seed))
-        B_all = model.weighted_jacobian(q)
+        q_all = model.random_poses(max(sizes), np.random.default_rng(seed))
         for N in sizes:
-            B = B_all[:N]
-            row: dict[str, Any] = {"robot": robot, "N": N, "k": k, "p": model.n_params}
+            row: dict[str, Any] = {"robot": robot, "N": N, "k": k, "k_after": k_after,
+                                   "p": model.n_params}
+            # From the poses to the plan: the Jacobian (in chunks) and select, one peak.
             tracemalloc.start()
             t, c = time.perf_counter(), time.process_time()
+            B = model.weighted_jacobian(q_all[:N])
+            row["jacobian_cpu_s"] = time.process_time() - c
+            c1 = time.process_time()
             r = select(B, k, "D", seed=seed)
             row.update(time_s=time.perf_counter() - t, cpu_s=time.process_time() - c,
-                       peak_gb=tracemalloc.get_traced_memory()[1] / 1e9)
+                       select_cpu_s=time.process_time() - c1,
+                       peak_gb=tracemalloc.get_traced_memory()[1] / 1e9,
+                       blocks_gb=B.nbytes / 1e9)
             tracemalloc.stop()
             row.update(log_det=r.value, d_eff=r.efficiency, kw_gap=r.info["relax_gap"],
                        dropped=int(r.info.get("screened", 0)), status=r.status)
@@ -176,13 +207,14 @@ def large_candidates(robots: tuple[str, ...] = ("ur5", "irb120"),
                     b = select(B, k, "D", seed=seed)
                     row.update(baseline_cpu_s=time.process_time() - c, baseline_log_det=b.value,
                                baseline_d_eff=b.efficiency)
-                    row["cpu_ratio"] = row["baseline_cpu_s"] / row["cpu_s"]
+                    row["cpu_ratio"] = row["baseline_cpu_s"] / row["select_cpu_s"]
                 finally:
                     large.LARGE_N = old
             if log is not None:
-                log(f"  large candidates: {robot} N = {N}: {row['cpu_s']:.2f} s CPU, "
+                log(f"  large candidates: {robot} N = {N}: {row['select_cpu_s']:.2f} s CPU, "
                     f"log det {row['log_det']:.3f}, eff {row['d_eff']:.4f}")
             rows.append(row)
+            del B, r
     return rows
 
 
