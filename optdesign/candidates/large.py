@@ -115,12 +115,14 @@ def scan(B: Array) -> tuple[Array, tuple[float, float]]:
     return M, (float(fp[0]), float(fp[1]))
 
 
-def as_float32(B: Array) -> NDArray[np.float32]:
-    """B as float32 (half the caller's array), in chunks: it serves every pass of the
-    relaxation (converting each chunk again on every pass cost more than the product)."""
-    B32 = np.empty(B.shape, dtype=np.float32)
-    for s in _chunks(B.shape[0]):
-        B32[s:s + CHUNK] = B[s:s + CHUNK]
+def as_float32(B: Array, idx: Index | None = None) -> NDArray[np.float32]:
+    """B (or its candidates ``idx``) as float32 (half the caller's array), in chunks: it
+    serves every pass of the relaxation (converting each chunk again on every pass cost more
+    than the product)."""
+    n = B.shape[0] if idx is None else idx.size
+    B32 = np.empty((n,) + B.shape[1:], dtype=np.float32)
+    for s in _chunks(n):
+        B32[s:s + CHUNK] = B[s:s + CHUNK] if idx is None else B[idx[s:s + CHUNK]]
     return B32
 
 
@@ -196,11 +198,13 @@ def relax_large(B: Array, c: float, crit: Criterion, scales: Array, tol: float, 
     to ``tol`` on T). Rounds: one pass over the kept candidates; stop when the KW gap over
     them is at most ``tol``; else screen (D), add the :data:`ADD` most
     violating candidates to the support of wT, and relax again on T from wT. ``B32``: the
-    float32 copy of B for the passes (:func:`as_float32`).
+    float32 copy of B for the passes (:func:`as_float32`); without it (D), the first pass
+    reads B and the float32 copy holds only the candidates its screening keeps (at 10^6 UR5
+    blocks about half: 150 MB less at the peak).
     """
     N, r, p = B.shape
-    Bs = B if B32 is None else B32
     screen = crit.name == "D"
+    base = np.arange(N)                       # the candidates held by B32, in order
     alive = np.arange(N)
     iters, dropped, rnd = 0, 0, 0
     inner = max(1e-3, 0.5 * tol)
@@ -213,7 +217,11 @@ def relax_large(B: Array, c: float, crit: Criterion, scales: Array, tol: float, 
             converged = False
             break
         F, val, t0 = st
-        s = sensitivities(Bs, c, F, alive)
+        if B32 is None:
+            s = sensitivities(B, c, F, None if alive.size == N else alive)
+        else:
+            s = sensitivities(B32, c, F, None if alive.size == base.size
+                              else np.searchsorted(base, alive))
         smax = _exact_max(B, c, F, alive, s) + t0
         gap = crit.kw_gap(val, smax, p)
         sens[:] = -np.inf
@@ -226,6 +234,8 @@ def relax_large(B: Array, c: float, crit: Criterion, scales: Array, tol: float, 
             keep[np.searchsorted(alive, T)] = True    # T's columns stay (alive holds T)
             dropped += int(alive.size - keep.sum())
             alive, s = alive[keep], s[keep]
+            if B32 is None:
+                base, B32 = alive, as_float32(B, alive)
         ref = kw_threshold(crit, val, p) - t0
         viol = np.flatnonzero(s > ref * (1.0 + tol))
         viol = alive[viol[np.argsort(-s[viol])][:ADD]]

@@ -363,7 +363,9 @@ def _relaxed_large(B: Array, scale: Scale, crit: Criterion, scales: Array,
         if hit is not None:
             _LARGE[key] = hit
             return hit
-    B32 = as_float32(B)                 # 300 MB at 10^6 UR5 blocks, for this call only
+    # The float32 copy for the passes (300 MB at 10^6 UR5 blocks, for this call only); D's
+    # relaxation makes its own of the candidates its first screening keeps.
+    B32 = None if crit.name == "D" and LARGE_RELAXATION == "newton" else as_float32(B)
     if LARGE_RELAXATION == "rex":
         from .rex import rex
 
