@@ -316,8 +316,12 @@ LARGE_STARTS, SUB_REFINED = 1, 2
 SUB_FRACTION = 10
 #: The relaxation over many candidates: ``"newton"`` (column generation with the barrier
 #: Newton method on a working set, :func:`.large.relax_large`) or ``"rex"`` (the randomised
-#: exchange, :func:`.rex.rex`). Both stop at the same KW gap; on UR5 blocks (p = 25, r = 3)
-#: the column generation was the faster (``optdesign.bench.scaling.large_relaxations``).
+#: exchange, :func:`.rex.rex`). Both stop at the same KW gap; on UR5 blocks (p = 25, r = 3),
+#: from the same start, to a gap of 1e-6, the column generation was far the faster
+#: (``optdesign.bench.scaling.large_relaxations``, CPU time): 10^5 candidates 1.0 s and 4
+#: passes against REX's 170 s and 100 passes (gap 7.5e-6 then); 10^6: 3.2 s and 5 passes
+#: against 24 s for REX's first 10 passes (gap 5e-4). A pair step of rank-3 blocks needs two
+#: small eigen-decompositions, and the support holds a few hundred candidates.
 LARGE_RELAXATION = "newton"
 #: Distinct start results refined over the whole pool (the ordinary pipeline refines 2): the
 #: refined optimum depends on the start more than on the start's own value.
