@@ -67,7 +67,8 @@ def run(ctx: Context) -> dict[str, Any]:
     out["pattern"] = [_pattern_timing(model, 5 if ctx.quick else 25)
                       for model in (base, planar_robot(12))]
     if ctx.quick:
-        out["large"] = large_candidates(("ur5",), (10 ** 4, 6 * 10 ** 4), k=20, k_after=30,
+        # One size above the large path's threshold: about 3 s of CPU.
+        out["large"] = large_candidates(("ur5",), (6 * 10 ** 4,), k=20, k_after=30,
                                         seed=ctx.seed, baseline_max=0, log=ctx.log)
     else:
         out["large"] = large_candidates(seed=ctx.seed, log=ctx.log)
