@@ -314,6 +314,15 @@ _LARGE_SIZE = 2
 LARGE_STARTS, SUB_REFINED = 1, 2
 #: The subsample is the first N / SUB_FRACTION candidates (at least ``large.SUBSAMPLE``).
 SUB_FRACTION = 10
+#: The relaxation over many candidates: ``"newton"`` (column generation with the barrier
+#: Newton method on a working set, :func:`.large.relax_large`) or ``"rex"`` (the randomised
+#: exchange, :func:`.rex.rex`). Both stop at the same KW gap; on UR5 blocks (p = 25, r = 3),
+#: from the same start, to a gap of 1e-6, the column generation was far the faster
+#: (``optdesign.bench.scaling.large_relaxations``, CPU time): 10^5 candidates 1.0 s and 4
+#: passes against REX's 170 s and 100 passes (gap 7.5e-6 then); 10^6: 3.2 s and 5 passes
+#: against 24 s for REX's first 10 passes (gap 5e-4). A pair step of rank-3 blocks needs two
+#: small eigen-decompositions, and the support holds a few hundred candidates.
+LARGE_RELAXATION = "newton"
 #: Distinct start results refined over the whole pool (the ordinary pipeline refines 2): the
 #: refined optimum depends on the start more than on the start's own value.
 LARGE_REFINED = 4
@@ -353,13 +362,20 @@ def _relaxed_large(B: Array, scale: Scale, crit: Criterion, scales: Array,
     key = None
     if prior_k is None:
         key = (fp, B.shape, crit, np.asarray(scales, dtype=float).tobytes(),
-               st.tol, st.max_iter, scale.c)
+               st.tol, st.max_iter, scale.c, LARGE_RELAXATION)
         hit = _LARGE.pop(key, None)
         if hit is not None:
             _LARGE[key] = hit
             return hit
-    B32 = as_float32(B)                 # 300 MB at 10^6 UR5 blocks, for this call only
-    lr = relax_large(B, scale.c, crit, scales, st.tol, st.max_iter, S0, w0, prior_k, B32)
+    # The float32 copy for the passes (300 MB at 10^6 UR5 blocks, for this call only); D's
+    # relaxation makes its own of the candidates its first screening keeps.
+    B32 = None if crit.name == "D" and LARGE_RELAXATION == "newton" else as_float32(B)
+    if LARGE_RELAXATION == "rex":
+        from .rex import rex
+
+        lr = rex(B, scale.c, crit, scales, st.tol, st.max_iter, S0, w0, prior_k, B32)
+    else:
+        lr = relax_large(B, scale.c, crit, scales, st.tol, st.max_iter, S0, w0, prior_k, B32)
     lr.relax.weights.setflags(write=False)
     fig = {crit: (lr.relax.value, lr.relax.sens_max)}
     for other in REPORTED:
