@@ -236,10 +236,7 @@ def _solve(args: argparse.Namespace, model, poses: int | None):  # noqa: ANN001,
 
 
 def _run_one(args: argparse.Namespace, model, poses: int | None, placement=None) -> int:  # noqa: ANN001
-    from .._stations import format_station_report
-    from ..evaluation import format_evaluation
     from ..formats.files import atomic_write_all
-    from ..result import STATUSES
     from ._common import plan_file_items
 
     # Ctrl-C raises KeyboardInterrupt: nothing is written
@@ -260,40 +257,9 @@ def _run_one(args: argparse.Namespace, model, poses: int | None, placement=None)
         items = plan_file_items(res.plan, args.out, model, args) + items   # all or none
     atomic_write_all(items)
     if args.json:
-        d = res.to_dict()
-        if valid is not None:
-            d["validation"] = {**valid.to_dict(), "out": args.validation_file}
-        if args.out and res.plan is not None:
-            d["out"] = args.out
-        if args.route and ordering is not None:
-            d["route"] = args.route
-        if placement is not None:
-            d["placement"] = placement.to_dict()
-        print_json(d)
+        _print_json(args, res, valid, ordering, placement)
     else:
-        for line in ([] if placement is None else placement.lines()):
-            print(line)
-        print(f"method: {res.method}   status: {res.status} ({STATUSES.get(res.status, '')})")
-        if res.message:
-            print(f"message: {res.message}")
-        print(f"solve time: {res.solve_time_s * 1e3:.1f} ms")
-        if res.plan is not None:
-            print(f"\nposes ({res.plan.n_poses}):")
-            print(res.plan.format_table(model.joint_types))
-            print()
-        if res.evaluation is not None:
-            print(format_evaluation(res.evaluation))
-            for line in format_station_report(res.evaluation.station_report):
-                print(line)      # with a tracker noise model: poses and log det share per station
-        if valid is not None:
-            print(format_validation(valid, model, args.validation_file))
-        if ordering is not None:
-            print("\nmeasuring run (--order):")
-            print(ordering.format_table())
-        if args.out and res.plan is not None:
-            print(f"plan written to {args.out}")
-        if args.route and ordering is not None:
-            print(f"route (every stop, via poses included) written to {args.route}")
+        _print_text(args, model, res, valid, ordering, placement)
     if res.plan is None:
         kept = f" Nothing written to {args.out}." if args.out else ""
         sys.stderr.write(f"optdesign solve: no plan (status {res.status}): "
@@ -302,6 +268,51 @@ def _run_one(args: argparse.Namespace, model, poses: int | None, placement=None)
     if not res.success:
         sys.stderr.write(f"optdesign solve: status {res.status}: {res.message}\n")
     return 0
+
+
+def _print_json(args: argparse.Namespace, res, valid, ordering, placement) -> None:  # noqa: ANN001
+    """The ``--json`` output of one solve: the result, the validation poses, the files written."""
+    d = res.to_dict()
+    if valid is not None:
+        d["validation"] = {**valid.to_dict(), "out": args.validation_file}
+    if args.out and res.plan is not None:
+        d["out"] = args.out
+    if args.route and ordering is not None:
+        d["route"] = args.route
+    if placement is not None:
+        d["placement"] = placement.to_dict()
+    print_json(d)
+
+
+def _print_text(args: argparse.Namespace, model, res, valid, ordering, placement) -> None:  # noqa: ANN001
+    """The text output of one solve: status, poses, evaluation, stations, validation, run."""
+    from .._stations import format_station_report
+    from ..evaluation import format_evaluation
+    from ..result import STATUSES
+
+    for line in ([] if placement is None else placement.lines()):
+        print(line)
+    print(f"method: {res.method}   status: {res.status} ({STATUSES.get(res.status, '')})")
+    if res.message:
+        print(f"message: {res.message}")
+    print(f"solve time: {res.solve_time_s * 1e3:.1f} ms")
+    if res.plan is not None:
+        print(f"\nposes ({res.plan.n_poses}):")
+        print(res.plan.format_table(model.joint_types))
+        print()
+    if res.evaluation is not None:
+        print(format_evaluation(res.evaluation))
+        for line in format_station_report(res.evaluation.station_report):
+            print(line)      # with a tracker noise model: poses and log det share per station
+    if valid is not None:
+        print(format_validation(valid, model, args.validation_file))
+    if ordering is not None:
+        print("\nmeasuring run (--order):")
+        print(ordering.format_table())
+    if args.out and res.plan is not None:
+        print(f"plan written to {args.out}")
+    if args.route and ordering is not None:
+        print(f"route (every stop, via poses included) written to {args.route}")
 
 
 def _ordered(res, model):  # noqa: ANN001, ANN202
