@@ -73,8 +73,10 @@ def run(ctx: Context) -> dict[str, Any]:
                          "criterion": crit, "bound_source": None if bounds is None else bounds.source,
                          "results": res, "winner": None if winner is None else winner["method"], "winners": top,
                          "runner_up": rest[0]["method"] if rest else None, "margin": margin})
+    from .tight_chains import bench
+
     return {"name": NAME, "poses": m, "draws": draws, "methods_run": methods,
-            "methods_missing": missing_methods(), "cases": rows}
+            "methods_missing": missing_methods(), "cases": rows, "tight_chains": bench(ctx)}
 
 
 def markdown(d: dict[str, Any], baseline_s: float) -> str:
@@ -113,4 +115,26 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
         errs = [r for r in row["results"] if r["status"] == "error"]
         for r in errs:
             lines.append(f"- {r['method']} failed: {r['message']}")
+    if d.get("tight_chains"):
+        lines += ["", _tight_markdown(d["tight_chains"])]
     return "\n".join(lines)
+
+
+def _tight_markdown(t: dict[str, Any]) -> str:
+    """The random tight-limit chains: auto's fraction of the multistart reference, by effort."""
+    from .tight_chains import EFFORTS
+
+    head = (f"**Random tight-limit chains** (`optdesign.bench.tight_chains`; references "
+            f"`results/tight_chains.json`, {t.get('references_generated') or 'missing'}, an independent "
+            f"scipy L-BFGS-B multistart of {t.get('references_budget_cpu_s')} CPU s per chain): auto's "
+            "fraction of the reference plan (D: exp(delta log det / p), A: a_ref / a) and wall time, "
+            "at the default effort (1) and at effort 2.")
+    tab = [[r["key"], r["links"], r["criterion"], r["poses"], r["reference_starts"],
+            *(x for e in EFFORTS for x in (fmt(r[f"fraction_e{e}"], ".6f"), fmt(r[f"time_s_e{e}"], ".2f")))]
+           for r in t["rows"]]
+    cols = ["chain", "links", "crit", "poses", "ref. starts",
+            *(x for e in EFFORTS for x in (f"fraction e{e}", f"s e{e}"))]
+    summ = [[e, s["n"], s["reached_1e-6"], s["within_1e-4"], fmt(s["min_fraction"], ".6f"),
+             fmt(s["median_time_s"], ".2f")] for e, s in t["summary"].items()]
+    return "\n".join([head, "", md_table(cols, tab), "", md_table(
+        ["effort", "chains", ">= 1 - 1e-6", ">= 1 - 1e-4", "min fraction", "median s"], summ)])
