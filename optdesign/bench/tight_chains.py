@@ -97,8 +97,8 @@ def fraction(criterion: str, log_det: float, a_value: float, ref: dict[str, Any]
 
 #: The efforts the bench compares with the references: the default and effort 2.
 EFFORTS = (1, 2)
-#: Chains the bench runs (the first of the stored set; --quick: the first two).
-BENCH_CHAINS, QUICK_CHAINS = 10, 2
+#: Chains the bench runs: the first of the stored set; --quick: two small ones (about a second each).
+BENCH_CHAINS, QUICK_KEYS = 10, ("0/4", "0/9")
 
 
 def bench(ctx: Any) -> dict[str, Any]:
@@ -108,7 +108,7 @@ def bench(ctx: Any) -> dict[str, Any]:
 
     refs = load_references(ctx.results_dir)
     stored = refs.get("cases", {})
-    keys = list(stored)[: QUICK_CHAINS if ctx.quick else BENCH_CHAINS]
+    keys = [k for k in QUICK_KEYS if k in stored] if ctx.quick else list(stored)[:BENCH_CHAINS]
     rows = []
     for key in keys:
         s, i = (int(t) for t in key.split("/"))

@@ -48,6 +48,19 @@ EFFORT_NAMES = {"fast": 0, "default": 1, "thorough": 2, "exhaustive": 3}
 #: The stages of the screened search (wide joints only): (random starts, restarts from
 #: perturbed winners) of each; effort e runs stages 0..e, so more effort only adds work.
 STAGES = ((8, 16), (8, 56), (16, 96), (32, 192))
+#: The stages under Rule 2 (:func:`refine`, after the candidate methods). There the local
+#: optima differ by which limit vertices several poses take at once, and an iterated search
+#: from the methods' plan that redraws two poses and runs 40 iterations stayed in that plan's
+#: basin at every effort (random tight-limit chains, ``optdesign.bench.tight_chains``: 0.996-
+#: 0.999 of the best plan of an independent multistart). So: more restarts, 1-3 poses
+#: redrawn, restarts run to convergence, and four chains of distinct plans searched.
+RULE2_STAGES = ((8, 24), (8, 160), (16, 320), (32, 640))
+#: Under Rule 2, a restart redraws 1..RULE2_REDRAW poses of its chain's plan.
+RULE2_REDRAW = 3
+#: Under Rule 2, L-BFGS-B iterations of a restart (redrawn poses move far).
+RULE2_RESTART_ITER = 200
+#: Under Rule 2, plans the restarts perturb (the best of distinct values).
+RULE2_CHAINS = 4
 #: Plans the restarts perturb (the best distinct local optima found so far).
 CHAINS = 1
 #: L-BFGS-B iterations of a restart (it starts near a local optimum: most poses stay put;
@@ -249,9 +262,22 @@ def _best_unpolished(pool: list[Screened], polished: set[str], n: int, criterion
     return left[:n]
 
 
+def _distinct_best(pool: list[Screened], n: int, criterion: Criterion) -> list[Screened]:
+    """The n best plans of distinct values (many restarts end in their chain's own optimum:
+    chains on copies of one plan would search one basin)."""
+    out: list[Screened] = []
+    for r in sorted(pool, key=lambda r: -criterion.score(r.value)):
+        if len(out) == n:
+            break
+        if all(abs(criterion.score(r.value) - criterion.score(o.value)) > 1e-9 * abs(criterion.score(o.value))
+               for o in out):
+            out.append(r)
+    return out
+
+
 def _stage_starts(ctx: _Context, search: Search, stage: int, rng: np.random.Generator
                   ) -> list[tuple[str, np.ndarray]]:
-    n_rand = STAGES[stage][0]
+    n_rand = (RULE2_STAGES if ctx.narrow else STAGES)[stage][0]
     starts = list(search.pending) if stage == 0 else []
     return starts + [(f"random[{stage}.{i}]", random_start(ctx.model, ctx.m, rng))
                      for i in range(n_rand)]
@@ -262,11 +288,14 @@ def _restarts(ctx: _Context, eng: Any, chains: list[Screened], stage: int, rng: 
     """The stage's restarts from perturbed winners (an iterated local search on each chain:
     a restart that improves on its chain's plan replaces it). Returns (chains, runs, cut)."""
     runs: list[Screened] = []
-    for i in range(STAGES[stage][1]):
+    n_restarts = (RULE2_STAGES if ctx.narrow else STAGES)[stage][1]
+    for i in range(n_restarts):
         j = i % len(chains)
-        x = perturbed(ctx.model, chains[j].q, rng, eng.free_joints)
+        redraw = int(rng.integers(1, RULE2_REDRAW + 1)) if ctx.narrow else 2
+        x = perturbed(ctx.model, chains[j].q, rng, eng.free_joints, redraw=redraw)
         label = f"{chains[j].label.split('~')[0]}~restart[{stage}.{i}]"
-        got, cut = screen(ctx.model, [(label, x)], ctx.criterion, eng, max_iter=RESTART_ITER,
+        got, cut = screen(ctx.model, [(label, x)], ctx.criterion, eng,
+                          max_iter=RULE2_RESTART_ITER if ctx.narrow else RESTART_ITER,
                           deadline=ctx.nlp_deadline())
         if cut:
             return chains, runs, True
@@ -307,7 +336,8 @@ def screened_search(ctx: _Context, search: Search) -> Search:
             starts = starts[1:]
         more, cut = screen(model, starts, crit, eng, deadline=ctx.nlp_deadline())
         got += more
-        chains = _best_unpolished(chains + got, set(), CHAINS, crit)
+        chains = (_distinct_best(chains + got, RULE2_CHAINS, crit) if ctx.narrow
+                  else _best_unpolished(chains + got, set(), CHAINS, crit))
         if not cut and chains:
             chains, runs, cut = _restarts(ctx, eng, chains, stage, rng)
             got += runs
