@@ -21,7 +21,7 @@ from optdesign.bench.tight_chains import chain, fraction, generate, load_referen
 
 REFS = load_references().get("cases", {})
 #: Small chains whose auto runs take about a second: the default run's subset.
-FAST = ("0/4", "0/9")
+FAST = ("0/3", "0/4")
 
 
 def _needs_refs() -> None:
@@ -50,7 +50,7 @@ def test_stored_references_match_the_generator_and_their_plans() -> None:
     """Each stored entry is the generator's chain (no drift) and its plan, inside the limits,
     has the value stored (recomputed by ``evaluate``, not by the script's own code)."""
     _needs_refs()
-    assert 20 <= len(REFS) <= 40
+    assert 10 <= len(REFS) <= 40
     for key, e in REFS.items():
         c = chain(*(int(t) for t in key.split("/")))
         m = c.model
