@@ -50,16 +50,16 @@ EFFORT_NAMES = {"fast": 0, "default": 1, "thorough": 2, "exhaustive": 3}
 STAGES = ((8, 16), (8, 56), (16, 96), (32, 192))
 #: The stages under Rule 2 (:func:`refine`, after the candidate methods). There the local
 #: optima differ by which limit vertices several poses take at once, and an iterated search
-#: from the methods' plan that redraws two poses and runs 40 iterations stayed in that plan's
-#: basin at every effort (random tight-limit chains, ``optdesign.bench.tight_chains``: 0.996-
-#: 0.999 of the best plan of an independent multistart). So: more restarts, 1-3 poses
-#: redrawn, restarts run to convergence, and four chains of distinct plans searched.
+#: from the methods' best plan that redraws two poses and runs 40 iterations stayed in that
+#: plan's basin at every effort (random tight-limit chains, ``optdesign.bench.tight_chains``:
+#: 0.995-0.999 of the best plan of an independent multistart). So: more restarts, 2-4 poses
+#: redrawn, restarts run to convergence, and four chains from distinct starts.
 RULE2_STAGES = ((8, 24), (8, 160), (16, 320), (32, 640))
-#: Under Rule 2, a restart redraws 1..RULE2_REDRAW poses of its chain's plan.
-RULE2_REDRAW = 3
+#: Under Rule 2, a restart redraws RULE2_REDRAW_MIN..RULE2_REDRAW poses of its chain's plan.
+RULE2_REDRAW_MIN, RULE2_REDRAW = 2, 4
 #: Under Rule 2, L-BFGS-B iterations of a restart (redrawn poses move far).
 RULE2_RESTART_ITER = 200
-#: Under Rule 2, plans the restarts perturb (the best of distinct values).
+#: Under Rule 2, plans the restarts perturb: the best of each of the best distinct starts.
 RULE2_CHAINS = 4
 #: Plans the restarts perturb (the best distinct local optima found so far).
 CHAINS = 1
@@ -263,16 +263,14 @@ def _best_unpolished(pool: list[Screened], polished: set[str], n: int, criterion
 
 
 def _distinct_best(pool: list[Screened], n: int, criterion: Criterion) -> list[Screened]:
-    """The n best plans of distinct values (many restarts end in their chain's own optimum:
-    chains on copies of one plan would search one basin)."""
-    out: list[Screened] = []
+    """The best plan of each of the n best starts (a start and the restarts descending from
+    it share its label's first part): chains on plans of one start search one basin."""
+    out: dict[str, Screened] = {}
     for r in sorted(pool, key=lambda r: -criterion.score(r.value)):
         if len(out) == n:
             break
-        if all(abs(criterion.score(r.value) - criterion.score(o.value)) > 1e-9 * abs(criterion.score(o.value))
-               for o in out):
-            out.append(r)
-    return out
+        out.setdefault(r.label.split("~")[0], r)
+    return list(out.values())
 
 
 def _stage_starts(ctx: _Context, search: Search, stage: int, rng: np.random.Generator
@@ -291,7 +289,7 @@ def _restarts(ctx: _Context, eng: Any, chains: list[Screened], stage: int, rng: 
     n_restarts = (RULE2_STAGES if ctx.narrow else STAGES)[stage][1]
     for i in range(n_restarts):
         j = i % len(chains)
-        redraw = int(rng.integers(1, RULE2_REDRAW + 1)) if ctx.narrow else 2
+        redraw = int(rng.integers(RULE2_REDRAW_MIN, RULE2_REDRAW + 1)) if ctx.narrow else 2
         x = perturbed(ctx.model, chains[j].q, rng, eng.free_joints, redraw=redraw)
         label = f"{chains[j].label.split('~')[0]}~restart[{stage}.{i}]"
         got, cut = screen(ctx.model, [(label, x)], ctx.criterion, eng,
