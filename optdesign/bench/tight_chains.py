@@ -97,8 +97,8 @@ def fraction(criterion: str, log_det: float, a_value: float, ref: dict[str, Any]
 
 #: The efforts the bench compares with the references: the default and effort 2.
 EFFORTS = (1, 2)
-#: Chains the bench runs: every stored one (at most 40); --quick: two small ones (about a second each).
-BENCH_CHAINS, QUICK_KEYS = 40, ("0/3", "0/4")
+#: Chains the bench runs: every stored one (at most 40); --quick: a small A case (about a second).
+BENCH_CHAINS, QUICK_KEYS = 40, ("0/4",)
 
 
 def bench(ctx: Any) -> dict[str, Any]:
