@@ -18,7 +18,14 @@ information ``M0``, criterion), the bounds a plan is reported against, so that
 The best bounds known for a problem are kept (in memory, and on disk with
 :mod:`optdesign.formats.cache`), keyed by the problem's scope
 (:func:`optdesign.solvers.base.bound_scope`): a later ``evaluate`` of the plan finds the
-bound its design reported.
+bound its design reported. The rule for the proven bounds is one: the tightest of those
+known for the scope (the closed form, the design's, a method's, the cached certificate),
+never a looser one. A design's bound may be a method's looser first-run relaxation (``auto``
+at a low effort states its KW gap): ``evaluate`` of any other plan of the problem computes
+the certificate (stated KW gap 1e-4) and reports against the tighter of the two, and so does
+every design and evaluate of that scope after it; ``evaluate`` of the design's own plan uses
+what the design used (the certificate only if it was known then or since), so that its
+numbers equal the design's.
 
 The certified relaxation takes seconds for a 6-joint arm, so it is cached the same way:
 keyed by a fingerprint of the model (its weighted Jacobian at fixed probe poses, which holds
@@ -39,8 +46,8 @@ from .formats.cache import CACHE_ENV
 from .models import KinematicModel
 from .models.base import model_fingerprint as fingerprint
 
-__all__ = ["certified_bounds", "feasible_estimate", "report_bounds", "model_fingerprint",
-           "CACHE_ENV", "SEED"]
+__all__ = ["certified_bounds", "feasible_estimate", "report_bounds", "keep_relax_certificate",
+           "model_fingerprint", "CACHE_ENV", "SEED"]
 
 #: The seed of the candidates, as ``design(..., method="relax", seed=SEED)``.
 SEED = 0
@@ -48,8 +55,8 @@ SEED = 0
 _VERSION = 2
 
 _MEMORY: dict[str, C.Bounds] = {}
-#: The best bounds known per problem scope: (proven, estimate).
-_KNOWN: dict[str, tuple[C.Bounds | None, C.Bounds | None]] = {}
+#: The bounds last reported per problem scope: (proven, estimate, the plan's digest).
+_KNOWN: dict[str, tuple[C.Bounds | None, C.Bounds | None, str]] = {}
 
 
 def model_fingerprint(model: KinematicModel, m: int, *extra: Any) -> str:
@@ -64,6 +71,12 @@ def _digest(a: Any) -> str:
         return "-"
     return hashlib.sha256(np.ascontiguousarray(np.round(np.asarray(a, dtype=float), 12))
                           .tobytes()).hexdigest()[:16]
+
+
+def _plan_digest(q: Any) -> str:
+    """A digest of the plan's poses whatever their order (an ordered plan is the same plan)."""
+    rows = np.round(np.atleast_2d(np.asarray(q, dtype=float)), 12) + 0.0   # -0.0 -> 0.0
+    return _digest(rows[np.lexsort(rows.T[::-1])])
 
 
 def _relax_crit(criterion: Any) -> C.Criterion:
@@ -141,9 +154,36 @@ def certified_bounds(model: KinematicModel, m: int, prior: Any = None,
     if prior is None and m * model.n_meas < model.n_params:
         return None
     box = model if model.cell is None else model.with_setup(cell=None)
-    key = model_fingerprint(box, m, _digest(prior), _digest(getattr(criterion, "W", None)))
-    return C.tightest(closed, _cached(key, None if cached_only else
-                                      (lambda: _relax_bounds(box, m, prior, criterion))))
+    return C.tightest(closed, _cached(_certificate_key(box, m, prior, criterion), None if cached_only
+                                      else (lambda: _relax_bounds(box, m, prior, criterion))))
+
+
+def _certificate_key(box: KinematicModel, m: int, prior: Any, criterion: Any) -> str:
+    return model_fingerprint(box, m, _digest(prior), _digest(getattr(criterion, "W", None)))
+
+
+#: The options of ``relax`` that leave its bounds as the certificate's (it skips the polish).
+_SAME_BOUNDS = frozenset({"polish"})
+
+
+def keep_relax_certificate(model: KinematicModel, m: int, prior: Any, criterion: Any, seed: Any,
+                           options: dict[str, Any], bounds: C.Bounds | None) -> None:
+    """Keep the bounds of a ``design(..., method="relax")`` run as this problem's certificate
+    when that run is the certificate's own computation (seed :data:`SEED`, the default
+    settings, over the joint box, the criterion the certificate runs for): the same numbers,
+    not computed twice."""
+    if (bounds is None or model.cell is not None or seed != SEED or not set(options) <= _SAME_BOUNDS
+            or _relax_crit(criterion) is not criterion):
+        return
+    proven = bounds.only(C.PROVEN)
+    if proven is None or proven.value("D") is None or proven.value("A") is None:
+        return
+    key = _certificate_key(model, m, prior, criterion)
+    if key not in _MEMORY:
+        b = C.Bounds(proven.log_det_max, proven.a_min, proven.source, dict(proven.linear_min),
+                     kind=C.PROVEN)
+        _MEMORY[key] = b
+        cache.write("bounds", key, _to_json(b) or {})
 
 
 def feasible_estimate(model: KinematicModel, m: int, prior: Any = None,
@@ -188,13 +228,17 @@ def report_bounds(model: KinematicModel, q: Any, prior: Any = None, criterion: A
         Bounds a method computed for this problem (proven components and estimates).
     known : bool
         Start from the bounds last reported for this problem (``evaluate``: the bounds of
-        the design that produced the plan).
+        the design that produced the plan). For any plan but that design's own, the
+        certificate is added as well (computed when ``compute`` and not cached): a design's
+        bound may be looser.
     remember : bool
         Keep the bounds reported as those of this problem (``design``).
     compute : bool
-        Compute the certified bound over the box when no proven bound is known (seconds
-        for a spatial arm); else only a cached one is used. In a cell the estimate is always
-        computed (an efficiency against it needs it).
+        Compute the certified bound over the box when it is needed (no proven bound known,
+        or ``known`` for another plan than the design's; seconds for a spatial arm); else
+        only a cached one is used. A cached certificate is always used: the proven bounds
+        are the tightest known. In a cell the estimate is always computed (an efficiency
+        against it needs it).
 
     Returns
     -------
@@ -211,19 +255,23 @@ def report_bounds(model: KinematicModel, q: Any, prior: Any = None, criterion: A
     q = np.atleast_2d(np.asarray(q, dtype=float))
     m = q.shape[0]
     scope = bound_scope(model, m, prior, criterion)
-    last = (_KNOWN.get(scope) or _read_known(scope)) if known else (None, None)
+    digest = _plan_digest(q)
+    last = (_KNOWN.get(scope) or _read_known(scope)) if known else (None, None, "")
     proven = C.tightest(default_bounds(model, m, prior), last[0],
                         None if found is None else found.only(C.PROVEN))
     name = getattr(criterion, "name", "D")
-    if (proven is None or proven.value(name) is None
-            or (name in ("D", "A") and proven.value("A" if name == "D" else "D") is None)):
-        from .errors import OptdesignError
+    missing = (proven is None or proven.value(name) is None
+               or (name in ("D", "A") and proven.value("A" if name == "D" else "D") is None))
+    # The certificate is computed when no bound is known, and by evaluate for any plan but
+    # the design's own (the design's bound may be looser); a cached one is always used.
+    certify = missing or (known and digest != last[2])
+    from .errors import OptdesignError
 
-        try:
-            proven = C.tightest(proven, certified_bounds(model, m, prior, criterion,
-                                                         cached_only=not compute))
-        except OptdesignError:
-            pass        # no relaxation for this problem (e.g. too few candidates): no bound
+    try:
+        proven = C.tightest(proven, certified_bounds(model, m, prior, criterion,
+                                                     cached_only=not (compute and certify)))
+    except OptdesignError:
+        pass            # no relaxation for this problem (e.g. too few candidates): no bound
     estimate = None
     if model.cell is not None:
         estimate = C.widest(last[1], None if found is None else found.only(C.ESTIMATE))
@@ -232,20 +280,20 @@ def report_bounds(model: KinematicModel, q: Any, prior: Any = None, criterion: A
         estimate = widened_estimate(model, q, estimate, _criteria(criterion), prior)
     if remember:
         _KNOWN.pop(scope, None)
-        _KNOWN[scope] = (proven, estimate)
+        _KNOWN[scope] = (proven, estimate, digest)
         while len(_KNOWN) > 256:
             _KNOWN.pop(next(iter(_KNOWN)))
         cache.write("problem-bounds", scope, {"proven": _to_json(proven),
-                                              "estimate": _to_json(estimate)})
+                                              "estimate": _to_json(estimate), "plan": digest})
     scoped = [None if b is None else C.Bounds(b.log_det_max, b.a_min, b.source, dict(b.linear_min),
                                               dict(b.sources), b.kind, dict(b.kinds), scope)
               for b in (proven, estimate)]
     return (scoped[1], scoped[0]) if model.cell is not None else (scoped[0], None)
 
 
-def _read_known(scope: str) -> tuple[C.Bounds | None, C.Bounds | None]:
+def _read_known(scope: str) -> tuple[C.Bounds | None, C.Bounds | None, str]:
     d = cache.read("problem-bounds", scope) or {}
-    return _from_json(d.get("proven")), _from_json(d.get("estimate"))
+    return _from_json(d.get("proven")), _from_json(d.get("estimate")), str(d.get("plan", ""))
 
 
 def _clear_memory() -> None:

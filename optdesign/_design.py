@@ -105,7 +105,7 @@ def finish(problem: Problem, res: Result) -> Result:
     4. The status through :func:`optdesign.result.status_for`: ``optimal`` only against a
        proven bound reached to tolerance.
     """
-    from ._certified_bounds import report_bounds
+    from ._certified_bounds import keep_relax_certificate, report_bounds
     from ._evaluate import with_cell
     from .evaluation import evaluate
 
@@ -120,6 +120,9 @@ def finish(problem: Problem, res: Result) -> Result:
     # A bound over the user's candidate poses is this problem's only: not remembered for
     # evaluate, whose problem is the joint box.
     user_poses = is_user_poses(problem.options.get("candidates"))
+    if problem.method == res.method == "relax":
+        keep_relax_certificate(model, q.shape[0], problem.prior, crit, problem.seed,
+                               problem.options, res.bounds)
     # Without a cell no relaxation is added to a method's run (its time stays its own): a
     # result without a proven bound says so, unless one is already known for this problem.
     bounds, box = report_bounds(model, q, problem.prior, crit, res.bounds, remember=not user_poses,

@@ -37,10 +37,11 @@ def evaluate(robot: Any, plan: Any, bounds: C.Bounds | str | None = "auto", chec
         The bounds the efficiencies are measured against. ``"auto"`` (default): those of
         this problem (m poses, the prior, the task criterion, the measuring cell) as
         :func:`optdesign.design` reports them (:func:`optdesign._certified_bounds.report_bounds`,
-        one function for both): the bounds the design of this problem last reported, else
-        the model's closed-form bound (planar chains; with a prior its form that includes
-        ``M0``), else the bound ``design(robot, m, method="relax", seed=0)`` certifies
-        (computed once, then cached); in a cell, the estimate over its feasible poses
+        one function for both): the tightest proven bounds known for this problem (the
+        model's closed-form bound for planar chains, with a prior its form that includes
+        ``M0``; those the design of this problem last reported; the bound
+        ``design(robot, m, method="relax", seed=0)`` certifies, computed once and cached,
+        for any plan but that design's own, whose numbers stay the design's); in a cell, the estimate over its feasible poses
         (widened with the plan's poses when they beat it) and the proven box bound beside it.
         None: no computed bound, only the closed-form one (as
         :func:`optdesign.evaluation.evaluate`; spatial arms get n/a efficiencies).

@@ -119,3 +119,41 @@ def test_disk_cache_under_the_users_folder(ur5_relax, tmp_path, monkeypatch) -> 
     # never inside the package
     import pathlib
     assert not list(pathlib.Path(optdesign.__file__).parent.rglob("bounds-*.json"))
+
+
+def test_evaluate_reports_against_the_tightest_known_bound_never_a_design_s_looser_one(monkeypatch) -> None:
+    """A design's bound may be a coarse relaxation (valid, loose). evaluate of another plan
+    of the same problem takes the tighter certificate; the design's own plan keeps the
+    design's numbers; every design and evaluate of the problem after it use the tighter one."""
+    from optdesign.models import Measurement
+    from optdesign.models.dh import dh_model
+    from optdesign.models.identifiability import identifiable_model
+
+    meas = Measurement("position", markers=[[0.05, 0.0, 0.03]], noise_std_m=5e-5)
+    model = identifiable_model(dh_model([0.0, 0.4, 0.3], [np.pi / 2, 0, 0], [0.3, 0, 0],
+                                        measurement=meas, name="dh3"))
+    m = model.min_poses + 2
+    monkeypatch.setattr(CB, "_MEMORY", {})
+    monkeypatch.setattr(CB, "_KNOWN", {})
+    coarse = {"method": "relax", "n_candidates": 60, "starts": 1, "box_rounds": 0, "polish": False}
+    # A valid bound of this problem, tighter than the coarse relaxation's: the certificate here.
+    tight = design(model, m, method="exchange", n_candidates=60, starts=1, polish=False, seed=0).bounds
+    calls = []
+    monkeypatch.setattr(CB, "_relax_bounds", lambda *a: calls.append(1) or C.Bounds(
+        tight.log_det_max, tight.a_min, "relaxation"))
+    monkeypatch.setattr(CB, "_KNOWN", {})
+    loose = design(model, m, seed=0, **coarse)
+    assert loose.bounds.log_det_max > tight.log_det_max + 1.0 and loose.bounds.a_min < tight.a_min
+    own = optdesign.evaluate(model, loose.plan)          # the design's own plan: its numbers
+    assert own.d_efficiency == loose.evaluation.d_efficiency and calls == []
+    other = model.random_poses(m, np.random.default_rng(1))
+    ev = optdesign.evaluate(model, other)                # another plan: the certificate
+    assert calls == [1]
+    assert (ev.bounds.log_det_max, ev.bounds.a_min) == (tight.log_det_max, tight.a_min)
+    assert ev.d_efficiency == pytest.approx(np.exp((ev.log_det - tight.log_det_max) / model.n_params),
+                                            rel=1e-12)
+    # known now: the design's plan, and a new design of the problem, are measured against it
+    assert optdesign.evaluate(model, loose.plan).bounds.log_det_max == tight.log_det_max
+    again = design(model, m, seed=0, **coarse)
+    assert again.bounds.log_det_max == tight.log_det_max and calls == [1]
+    assert optdesign.evaluate(model, again.plan).d_efficiency == again.evaluation.d_efficiency

@@ -141,11 +141,6 @@ def test_package_certificates_agree_with_the_independent_references(robot: str, 
     included), and above it by no more than the stated gap plus the reference's own KW gap; the
     best plan the independent multistart found is below it. A bound computed wrongly either way
     fails here, whatever the package's own tests say."""
-    from optdesign import _certified_bounds
-
-    # evaluate reports against the bounds a design of the same problem reported, when one ran
-    # in this process (a looser, valid first-run bound); here: its own certificate.
-    _certified_bounds._clear_memory()
     approx = refs["approx"][f"{robot}/D"]
     model = _load(robot)
     p = model.n_params
