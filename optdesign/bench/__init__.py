@@ -151,8 +151,8 @@ def fresh_caches(stop_background: bool = False) -> Iterator[None]:
     import tempfile
 
     from ..formats.cache import CACHE_ENV
+    from ..kernels import compiled
     from ..solvers import relax_cache
-    from ..solvers.nlp import compiled
 
     old = os.environ.get(CACHE_ENV)
     compiled.wait()
@@ -177,25 +177,12 @@ def fresh_caches(stop_background: bool = False) -> Iterator[None]:
 def stop_background_work() -> None:
     """Stop the kernel builds and background bounds this process started and that still run.
 
-    Each runs in a process group of its own (``formats.cache.BACKGROUND``: a shell and its
-    compiler, or a Python process), so the group is signalled: nothing of it is left writing.
+    Each runs in a process group of its own (``formats.background.BACKGROUND``: a shell and
+    its compiler, or a Python process), so the group is signalled: nothing of it is left writing.
     """
-    import signal
+    from ..formats import background
 
-    from ..solvers import relax_cache
-    from ..solvers.nlp import compiled
-
-    for proc in [*compiled._BUILDS.values(), *relax_cache._BUILDS.values()]:
-        if proc.poll() is not None:
-            continue
-        try:
-            os.killpg(proc.pid, signal.SIGTERM)
-        except (OSError, AttributeError):  # no process groups here: the process itself
-            proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except Exception:  # noqa: BLE001 - the final wait of fresh_caches covers it
-            pass
+    background.stop()
 
 
 def _run_sections(ctx: Context, names: list[str]) -> dict[str, dict]:

@@ -100,8 +100,9 @@ def _timed(ctx: Context, model: Any, row: tuple) -> dict[str, Any]:
     """One auto run of the row, with which kernels it ran on."""
     _, _, crit, k, opts, _, _ = row
     from .. import criteria
-    from ..solvers.nlp import compiled
-    from ..solvers.nlp.engine import KERNEL_NAMES, get_engine
+    from ..kernels import compiled
+    from ..kernels.pose import KERNEL_NAMES
+    from ..solvers.nlp.engine import get_engine
 
     lib = compiled.library_path(model, KERNEL_NAMES)
     cached = lib is not None and lib.is_file()
@@ -123,8 +124,8 @@ def _auto_row(ctx: Context, row: tuple) -> dict[str, Any]:
     memory), reporting the later runs' median time. The raw figures; the references are compared in
     :func:`score_row`."""
     from . import clear_memory_caches, fresh_caches
+    from ..kernels import compiled
     from ..solvers import relax_cache
-    from ..solvers.nlp import compiled
 
     label, robot, crit, k, opts, target, _ = row
     model = load_model(robot)

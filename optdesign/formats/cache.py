@@ -23,12 +23,12 @@ import math
 import os
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from ..errors import OptdesignError
 from .files import atomic_write
 
-__all__ = ["CACHE_ENV", "cache_dir", "read", "write", "wait_all"]
+__all__ = ["CACHE_ENV", "cache_dir", "read", "write"]
 
 #: The environment variable naming the cache folder.
 CACHE_ENV = "OPTDESIGN_CACHE_DIR"
@@ -87,25 +87,3 @@ def _constant(name: str) -> float:
     return {"Infinity": math.inf, "-Infinity": -math.inf, "NaN": math.nan}[name]
 
 
-#: ``subprocess.Popen`` options of a process that fills the cache in the background: a process
-#: group of its own, so that a Ctrl-C in the terminal (sent to the foreground group) stops the
-#: design and not it. Not a session of its own: under Linux's autogroup scheduling (the
-#: default of most desktop distributions) a new session is a new scheduling group with a fair
-#: share of the machine of its own, so its ``nice`` no longer made it yield to the design
-#: (measured on 2 cores: a niced background build took a core's share from a first run).
-BACKGROUND: dict[str, Any] = {"process_group": 0}
-
-
-def wait_all(processes: Iterable[Any], timeout: float) -> bool:
-    """Wait for background processes that fill the cache (``subprocess.Popen``); whether all
-    finished within ``timeout`` s."""
-    import subprocess
-    import time
-
-    end = time.monotonic() + timeout
-    for proc in list(processes):
-        try:
-            proc.wait(timeout=max(0.0, end - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            return False
-    return True

@@ -97,7 +97,7 @@ def _jacobian_of(model: Any) -> Any:
     kernels for the box searches (:func:`optdesign.candidates.box.fd_blocks`) when CasADi
     can build them for this model."""
     from ..candidates.box import BoxJacobian
-    from .nlp.engine import pose_derivatives
+    from ..kernels.pose import pose_derivatives
 
     return BoxJacobian(model.weighted_jacobian, pose_derivatives(model))
 

@@ -13,7 +13,8 @@ seed ``SEED``), with the settings of the effort level: the loose ones give a val
 bound, stated with its KW gap over the box.
 
 A tight relaxation (the highest effort's settings, seconds more) can be computed once per
-robot in a detached background process (:func:`start_background`) into the disk cache, where
+robot in a detached background process (:func:`start_background`, a job of
+:mod:`optdesign.formats.background` of kind :data:`JOB`) into the disk cache, where
 :func:`cached_relaxation` finds it for the runs that follow.
 
 :func:`relaxation_alongside` starts the relaxation a run needs on a spare core (a forked
@@ -27,10 +28,7 @@ from __future__ import annotations
 import math
 import os
 import pickle
-import shutil
-import subprocess
 import sys
-import time
 import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -39,12 +37,12 @@ from typing import Any
 import numpy as np
 
 from ..criteria import Bounds, Criterion
-from ..formats import cache
+from ..formats import background, cache
 from ..models import KinematicModel
 from ..models.base import model_fingerprint
 
 __all__ = ["Relaxation", "relaxation_design", "cached_relaxation", "relaxation_alongside",
-           "PendingRelaxation", "start_background", "wait", "clear_cache", "SEED"]
+           "PendingRelaxation", "start_background", "wait", "clear_cache", "SEED", "JOB"]
 
 #: The seed of the candidates (the relaxation does not depend on the user's seed).
 SEED = 0
@@ -55,8 +53,8 @@ _MEMORY: dict[str, "Relaxation"] = {}
 _BUILD_STALE_S = 900.0
 #: Longest wait (s) for a relaxation computed beside the search; then it is computed here.
 _WAIT_S = 900.0
-#: Background computations this process started: cache key -> its process.
-_BUILDS: dict[str, subprocess.Popen] = {}
+#: The kind of the background jobs that compute a tight relaxation (keyed by its cache key).
+JOB = "relaxation"
 
 
 @dataclass(frozen=True)
@@ -252,28 +250,24 @@ def start_background(model: KinematicModel, k: int, criterion: Criterion, option
     stored already, or when another process is computing it (a fresh marker file)."""
     folder = cache.cache_dir()
     key = _key(model, criterion, options)
-    proc = _BUILDS.get(key)
-    if folder is None or (proc is not None and proc.poll() is None) or cached_relaxation(
+    if folder is None or background.running(JOB, key) is not None or cached_relaxation(
             model, criterion, options) is not None:
         return False
     marker, job = folder / f"relaxation-{key}.building", folder / f"relaxation-{key}.job"
     try:
-        if marker.is_file() and time.time() - marker.stat().st_mtime < _BUILD_STALE_S:
-            return False
-        folder.mkdir(parents=True, exist_ok=True)
+        if not background.claim(marker, _BUILD_STALE_S):
+            return False                  # another process is computing it
         job.write_bytes(pickle.dumps((model, int(k), criterion.name, dict(options))))
-        marker.write_text(str(os.getpid()))
         cmd = [sys.executable, "-m", "optdesign.solvers.relax_cache", str(job), str(marker)]
         # The child imports this very package, installed or not (a checkout on sys.path).
         root = str(Path(__file__).resolve().parents[2])
         path = os.pathsep.join([root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
         env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONPATH": path}
         # A process group of its own: a Ctrl-C in the terminal stops the design, not this
-        # (cache.BACKGROUND: why not a session of its own).
-        _BUILDS[key] = subprocess.Popen((["nice", "-n", "10"] if shutil.which("nice") else []) + cmd,
-                                        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                        stderr=subprocess.DEVNULL, env=env, **cache.BACKGROUND)
-        return True
+        # (background.BACKGROUND: why not a session of its own).
+        if background.launch(JOB, key, cmd, env=env):
+            return True
+        raise OSError("the background process did not start")
     except (OSError, pickle.PicklingError, TypeError, AttributeError):
         for f in (marker, job):  # an optimisation only: the design goes on without it
             try:
@@ -285,7 +279,7 @@ def start_background(model: KinematicModel, k: int, criterion: Criterion, option
 
 def wait(timeout: float = 300.0) -> bool:
     """Wait for the background computations this process started; whether all finished."""
-    return cache.wait_all(_BUILDS.values(), timeout)
+    return background.wait(JOB, timeout)
 
 
 def _background_main(job: str, marker: str) -> None:

@@ -24,6 +24,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("formats", ("formats",)),
     ("criteria", ("criteria",)),
     ("models", ("models",)),
+    ("kernels", ("kernels",)),
     ("values", ("plan", "result", "evaluation")),
     ("setup", ("cell", "motion", "prior", "task")),
     ("candidates", ("candidates",)),

@@ -6,13 +6,12 @@ Hessian, the second derivatives contracted with one matrix per pose, in a second
 :func:`optdesign.criteria.derivatives.criterion_derivatives` does the rest. Columns of J are
 scaled so that M has a unit diagonal at a reference plan, which keeps the Cholesky factor well
 conditioned. casadi is imported when an engine is built, not with this module. The per-pose
-functions run compiled when an earlier run built them (:mod:`.compiled`).
+functions run compiled when an earlier run built them (:mod:`optdesign.kernels.compiled`).
 """
 
 from __future__ import annotations
 
-from collections import OrderedDict
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,40 +20,14 @@ from ...criteria import Criterion, LinearCriterion
 from ...criteria.derivatives import (CriterionDerivatives, HessianContraction,
                                      criterion_derivatives)
 from ...models import KinematicModel
-from .compiled import kernels, kernels_ready, library_path
-from .pose_kernels import KERNEL_NAMES, PoseDerivatives, mapped, pose_functions
+from ...kernels import pose as _pose
+from ...kernels.compiled import kernels, kernels_ready, library_path
+from ...kernels.pose import KERNEL_NAMES, ShapeCache, mapped, pose_functions
 
-__all__ = ["Engine", "get_engine", "pose_derivatives", "clear_engines", "ShapeCache", "KERNEL_NAMES"]
+__all__ = ["Engine", "get_engine", "clear_engines", "ShapeCache", "KERNEL_NAMES"]
 
 Array = NDArray[np.float64]
 
-
-
-class ShapeCache:
-    """Objects built once per problem shape, most recently used last.
-
-    A key holds ``id(model)``; the entry holds the model itself, so that the id cannot be
-    reused by another model while the entry lives.
-    """
-
-    def __init__(self, size: int = 16) -> None:
-        self.size = size
-        self._items: OrderedDict[tuple[Any, ...], tuple[KinematicModel, Any]] = OrderedDict()
-
-    def get(self, key: tuple[Any, ...], model: KinematicModel, build: Callable[[], Any]) -> Any:
-        hit = self._items.get(key)
-        if hit is not None and hit[0] is model:
-            self._items.move_to_end(key)
-            return hit[1]
-        return self.put(key, model, build())
-
-    def put(self, key: tuple[Any, ...], model: KinematicModel, value: Any) -> Any:
-        """Keep ``value`` under ``key`` (replacing what was there); returns it."""
-        self._items[key] = (model, value)
-        self._items.move_to_end(key)
-        while len(self._items) > self.size:
-            self._items.popitem(last=False)
-        return value
 
 
 class Engine:
@@ -72,7 +45,7 @@ class Engine:
         derivatives.
     compile_now : bool
         Without compiled kernels on disk, build their quick stage before going on
-        (:func:`.compiled.kernels`) rather than start on the virtual machine.
+        (:func:`optdesign.kernels.compiled.kernels`) rather than start on the virtual machine.
     """
 
     def __init__(self, model: KinematicModel, m: int, criterion: Criterion,
@@ -84,7 +57,7 @@ class Engine:
         # mapped functions write straight into numpy arrays through CasADi buffers.
         self._x = np.zeros(n * m)
         self._c = np.zeros(r * p * m)
-        # The per-pose functions, compiled when an earlier run built them (.compiled).
+        # The per-pose functions, compiled when an earlier run built them (kernels.compiled).
         self.library = library_path(model, KERNEL_NAMES)
         pose_fns, self.kernel_stage = kernels(model, pose_functions(model), now=compile_now,
                                               path=self.library)
@@ -187,8 +160,10 @@ def _prior_key(prior: Array | None) -> bytes | None:
 
 
 def clear_engines() -> None:
-    """Forget every engine built (a later call builds anew, e.g. on kernels compiled since)."""
+    """Forget every engine built, and the pose derivatives (a later call builds anew, e.g. on
+    kernels compiled since)."""
     _ENGINES._items.clear()
+    _pose.clear()
 
 
 def get_engine(model: KinematicModel, m: int, criterion: Criterion,
@@ -202,17 +177,3 @@ def get_engine(model: KinematicModel, m: int, criterion: Criterion,
         eng = Engine(model, m, criterion, prior, compile_now)
         _ENGINES.put(key, model, eng)
     return eng
-
-
-def pose_derivatives(model: KinematicModel) -> PoseDerivatives | None:
-    """The model's :class:`~.pose_kernels.PoseDerivatives`, kept with the engines (and built
-    again, like them, once better kernels are on disk); None when CasADi or the model's
-    symbolic Jacobian is not available."""
-    key = ("pose_derivatives", id(model))
-    try:
-        pd = _ENGINES.get(key, model, lambda: PoseDerivatives(model))
-        if kernels_ready(pd.library, pd.stage):
-            pd = _ENGINES.put(key, model, PoseDerivatives(model))
-    except (ImportError, AttributeError, NotImplementedError):
-        return None
-    return pd

@@ -16,7 +16,8 @@ pytest.importorskip("casadi")
 
 from optdesign import criteria as C  # noqa: E402
 from optdesign.formats import cache  # noqa: E402
-from optdesign.solvers.nlp import compiled  # noqa: E402
+from optdesign.formats import background  # noqa: E402
+from optdesign.kernels import compiled  # noqa: E402
 from optdesign.solvers.nlp.engine import Engine  # noqa: E402
 
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
@@ -37,7 +38,7 @@ def arm():  # noqa: ANN201
 def folder(tmp_path, monkeypatch):  # noqa: ANN001, ANN201
     monkeypatch.setenv(cache.CACHE_ENV, str(tmp_path))
     monkeypatch.delenv(compiled.COMPILE_ENV, raising=False)
-    monkeypatch.setattr(compiled, "_BUILDS", {})
+    monkeypatch.setattr(background, "_JOBS", {})
     return tmp_path
 
 
@@ -91,7 +92,7 @@ def test_nothing_is_compiled_when_turned_off(arm, folder, monkeypatch) -> None: 
     monkeypatch.setenv(cache.CACHE_ENV, str(folder))
     monkeypatch.setenv("CC", "/nonexistent/cc")     # no compiler: the virtual machine serves
     assert not Engine(arm, 4, C.D).compiled
-    assert compiled._BUILDS == {} and not list(folder.glob("kernels-*"))
+    assert background.jobs(compiled.JOB) == [] and not list(folder.glob("kernels-*"))
 
 
 @needs_cc
@@ -103,7 +104,7 @@ def test_an_engine_moves_to_the_kernels_once_they_are_built(arm, folder) -> None
 
     clear_engines()
     vm = get_engine(arm, 6, C.D)
-    assert not vm.compiled and compiled._BUILDS
+    assert not vm.compiled and background.jobs(compiled.JOB)
     s_vm = get_solver(arm, 6, C.D)
     assert compiled.wait(120.0)
     fast = get_engine(arm, 6, C.D)
@@ -127,7 +128,7 @@ def test_compile_now_builds_the_quick_stage_first(arm, folder) -> None:  # noqa:
     eng = get_engine(arm, 5, C.D, compile_now=True)
     assert eng.compiled and eng.kernel_stage == compiled.QUICK
     assert [p.name for p in folder.glob("kernels-*.so")] == [compiled.quick_path(eng.library).name]
-    procs = list(compiled._BUILDS.values())
+    procs = background.jobs(compiled.JOB)
     assert len(procs) == 1                              # the -O2 stage, in the background
     # in a process group of its own (a Ctrl-C in the terminal does not reach it), in the same
     # session (so that its nice value is honoured under autogroup scheduling)
@@ -158,4 +159,4 @@ def test_compile_now_builds_the_quick_stage_first(arm, folder) -> None:  # noqa:
 def test_compile_now_without_a_compiler_stays_on_the_virtual_machine(arm, folder, monkeypatch) -> None:  # noqa: ANN001
     monkeypatch.setenv("CC", "/nonexistent/cc")
     assert not Engine(arm, 4, C.D, compile_now=True).compiled
-    assert compiled._BUILDS == {} and not list(folder.glob("kernels-*"))
+    assert background.jobs(compiled.JOB) == [] and not list(folder.glob("kernels-*"))

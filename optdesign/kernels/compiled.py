@@ -1,6 +1,6 @@
-"""Compiled per-pose kernels of the NLP engine: CasADi's generated C, built once per robot.
+"""Compiled per-pose kernels: CasADi's generated C, built once per robot.
 
-The engine (:mod:`.engine`) evaluates, for every pose, the weighted Jacobian, its first
+The NLP engine (:mod:`optdesign.solvers.nlp.engine`) evaluates, for every pose, the weighted Jacobian, its first
 derivatives and a contraction of its second derivatives through CasADi functions, which
 CasADi's virtual machine runs. The same functions generated as C and compiled (``cc -O2``)
 give the same numbers to the last bit and run 7-17x faster (UR5 and IRB 120, 12-40 poses),
@@ -9,11 +9,13 @@ which is most of a screening run of ``auto`` and a good part of an IPOPT iterati
 Compiling takes seconds, so it is done once per robot, in the background, into the on-disk
 cache (:mod:`optdesign.formats.cache`): a run uses the library an earlier run built, and
 otherwise starts the build and uses the virtual machine until the build's first stage
-(``-O0``, about half a second) is ready, when :func:`~.engine.get_engine` moves to it (a
+(``-O0``, about half a second) is ready, when
+:func:`~optdesign.solvers.nlp.engine.get_engine` moves to it (a
 screened search, which evaluates the kernels thousands of times, waits for that stage
 instead); the second stage (``-O2``) replaces it for the runs that follow. A
 library is checked against the virtual machine when it is loaded; one that disagrees (or
-does not load) is deleted and not used.
+does not load) is deleted and not used. The build is a background job of
+:mod:`optdesign.formats.background` (kind :data:`JOB`).
 
 No kernels are compiled when the disk cache is off, when ``OPTDESIGN_COMPILE`` is ``0`` or
 ``off``, or when no C compiler is found (``CC``, else ``cc`` or ``gcc`` on the path).
@@ -31,11 +33,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ...formats import cache
-from ...models import KinematicModel
-from ...models.base import model_fingerprint
+from ..formats import background, cache
+from ..models import KinematicModel
+from ..models.base import model_fingerprint
 
-__all__ = ["COMPILE_ENV", "FINAL", "QUICK", "kernels", "kernels_ready", "wait", "library_path",
+__all__ = ["COMPILE_ENV", "FINAL", "QUICK", "JOB", "kernels", "kernels_ready", "wait", "library_path",
            "quick_path"]
 
 #: The environment variable that turns compiling off (``0``, ``off``, ``no``, ``false``).
@@ -49,8 +51,8 @@ _VERSION = 3
 _BUILD_STALE_S = 300.0
 #: Longest wait (seconds) for a build's quick stage asked for now (about a second is usual).
 _NOW_TIMEOUT_S = 30.0
-#: Builds this process started: library path -> the compiler's process.
-_BUILDS: dict[Path, subprocess.Popen] = {}
+#: The kind of the background jobs that build kernels (keyed by the library's path).
+JOB = "kernels"
 
 
 def _compiler() -> str | None:
@@ -157,8 +159,8 @@ def _start_build(path: Path, functions: list[Any], now: bool = False) -> None:
     ``-O0`` stage here, the ``-O2`` one in the background)."""
     import casadi as ca
 
-    proc = _BUILDS.get(path)
-    if proc is not None and proc.poll() is None:
+    proc = background.running(JOB, path)
+    if proc is not None:
         if now:                                   # this process's build: wait for its first stage
             end = time.monotonic() + _NOW_TIMEOUT_S
             while (not any(lib.is_file() for lib, _ in _stages(path)) and proc.poll() is None
@@ -167,10 +169,8 @@ def _start_build(path: Path, functions: list[Any], now: bool = False) -> None:
         return
     marker = path.with_suffix(".building")
     try:
-        if marker.is_file() and time.time() - marker.stat().st_mtime < _BUILD_STALE_S:
+        if not background.claim(marker, _BUILD_STALE_S):
             return                                # another process is building it
-        path.parent.mkdir(parents=True, exist_ok=True)
-        marker.write_text(str(os.getpid()))
         # CodeGenerator wants an identifier for a name: no dots or dashes.
         stem = f"build_{path.stem.replace('-', '_')}_{os.getpid()}"
         cg = ca.CodeGenerator(f"{stem}.c", {"with_header": False})
@@ -195,16 +195,10 @@ def _start_build(path: Path, functions: list[Any], now: bool = False) -> None:
     # The quick library goes once the final one is there (a process using it keeps its copy).
     cmd = (quick + f"{cc} {FINAL} -shared -fPIC -o {q(str(tmp))} {q(str(src))} && mv -f {q(str(tmp))} {q(str(path))}"
            f" && rm -f {q(str(fast))}; rm -f {q(str(src))} {q(str(tmp))} {q(str(tmp0))} {q(str(marker))}")
-    try:
-        # A process group of its own (cache.BACKGROUND): a Ctrl-C in the terminal stops the
-        # design, not the build, which finishes (or fails, leaving nothing) after this
-        # process has exited.
-        _BUILDS[path] = subprocess.Popen(["nice", "-n", "10", "sh", "-c", cmd] if shutil.which("nice")
-                                         else ["sh", "-c", cmd], stdin=subprocess.DEVNULL,
-                                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                         **cache.BACKGROUND)
-    except OSError:
-        pass
+    # A process group of its own (background.BACKGROUND): a Ctrl-C in the terminal stops the
+    # design, not the build, which finishes (or fails, leaving nothing) after this process
+    # has exited.
+    background.launch(JOB, path, ["sh", "-c", cmd])
 
 
 def _run_now(cmd: str, leftover: Path) -> bool:
@@ -224,4 +218,4 @@ def _run_now(cmd: str, leftover: Path) -> bool:
 
 def wait(timeout: float = 120.0) -> bool:
     """Wait for the builds this process started; whether all finished in ``timeout`` s."""
-    return cache.wait_all(_BUILDS.values(), timeout)
+    return background.wait(JOB, timeout)

@@ -3,25 +3,55 @@
 Every pose of a plan enters the criterion through its weighted Jacobian ``J(q)`` alone, so
 the numerics need three functions of one pose: J, J with ``dJ/dq``, and the contraction of
 ``d2J/dq2`` that the exact Hessian needs (:func:`pose_functions`). The NLP engine maps them
-over a plan's poses (:mod:`.engine`); :class:`PoseDerivatives` maps them over any number
-of poses, in fixed-size chunks, for the box searches of the relaxation, which would
-otherwise take ``dJ/dq`` by central differences (2n + 1 Jacobians per pose). Both run the
-compiled library when one is on disk (:mod:`.compiled`).
+over a plan's poses (:mod:`optdesign.solvers.nlp.engine`); :class:`PoseDerivatives` maps
+them over any number of poses, in fixed-size chunks, for the box searches of the relaxation
+(the candidate methods, ``evaluate``'s certificate), which would otherwise take ``dJ/dq`` by
+central differences (2n + 1 Jacobians per pose). Both run the compiled library when one is
+on disk (:mod:`.compiled`).
 """
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections import OrderedDict
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ...models import KinematicModel
-from .compiled import kernels, library_path
+from ..models import KinematicModel
+from .compiled import kernels, kernels_ready, library_path
 
-__all__ = ["KERNEL_NAMES", "pose_functions", "mapped", "PoseDerivatives"]
+__all__ = ["KERNEL_NAMES", "pose_functions", "mapped", "PoseDerivatives", "pose_derivatives",
+           "ShapeCache", "clear"]
 
 Array = NDArray[np.float64]
+
+class ShapeCache:
+    """Objects built once per problem shape, most recently used last.
+
+    A key holds ``id(model)``; the entry holds the model itself, so that the id cannot be
+    reused by another model while the entry lives.
+    """
+
+    def __init__(self, size: int = 16) -> None:
+        self.size = size
+        self._items: OrderedDict[tuple[Any, ...], tuple[KinematicModel, Any]] = OrderedDict()
+
+    def get(self, key: tuple[Any, ...], model: KinematicModel, build: Callable[[], Any]) -> Any:
+        hit = self._items.get(key)
+        if hit is not None and hit[0] is model:
+            self._items.move_to_end(key)
+            return hit[1]
+        return self.put(key, model, build())
+
+    def put(self, key: tuple[Any, ...], model: KinematicModel, value: Any) -> Any:
+        """Keep ``value`` under ``key`` (replacing what was there); returns it."""
+        self._items[key] = (model, value)
+        self._items.move_to_end(key)
+        while len(self._items) > self.size:
+            self._items.popitem(last=False)
+        return value
+
 
 #: The per-pose functions of an engine: J; J and dJ/dq; the Hessian contraction.
 KERNEL_NAMES = ("pose_jacobian", "pose_jacobians", "pose_hessian")
@@ -69,7 +99,7 @@ class PoseDerivatives:
     compiled library when one is on disk (it never starts a build: a background process
     computing a bound must not compete with the build the design itself started), else on
     CasADi's virtual machine, which is still ~4x cheaper than central differences. One per
-    model: :func:`~.engine.pose_derivatives`.
+    model: :func:`pose_derivatives`.
     """
 
     #: Poses per kernel call.
@@ -95,3 +125,24 @@ class PoseDerivatives:
             J[s:e] = oj.reshape(c, r, p)[: e - s]
             D[s:e] = od.reshape(c, n, r, p)[: e - s]
         return J, D
+
+
+_DERIVATIVES = ShapeCache()
+
+
+def pose_derivatives(model: KinematicModel) -> PoseDerivatives | None:
+    """The model's :class:`PoseDerivatives`, built once (and built again once better kernels
+    are on disk); None when CasADi or the model's symbolic Jacobian is not available."""
+    key = ("pose_derivatives", id(model))
+    try:
+        pd = _DERIVATIVES.get(key, model, lambda: PoseDerivatives(model))
+        if kernels_ready(pd.library, pd.stage):
+            pd = _DERIVATIVES.put(key, model, PoseDerivatives(model))
+    except (ImportError, AttributeError, NotImplementedError):
+        return None
+    return pd
+
+
+def clear() -> None:
+    """Forget every :class:`PoseDerivatives` built (a later call builds anew)."""
+    _DERIVATIVES._items.clear()

@@ -14,8 +14,7 @@ from optdesign import criteria as C  # noqa: E402
 from optdesign.candidates import CandidateSettings  # noqa: E402
 from optdesign.candidates.box import fd_blocks  # noqa: E402
 from optdesign.solvers import candidate  # noqa: E402
-from optdesign.solvers.nlp.engine import pose_derivatives  # noqa: E402
-from optdesign.solvers.nlp.pose_kernels import PoseDerivatives  # noqa: E402
+from optdesign.kernels.pose import PoseDerivatives, pose_derivatives  # noqa: E402
 
 
 @pytest.mark.parametrize("name", ["ur5", "paper-6dof"])
