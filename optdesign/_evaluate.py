@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ._validation import AnyOf, Bool, Instance, StrPath, Str, validate_params
+from .models import CheckedCell
 from .models import KinematicModel as _KM
 from . import criteria as C
 from .evaluation import Evaluation
@@ -93,7 +94,7 @@ def with_cell(model: Any, ev: Evaluation) -> Evaluation:
 
     A user's cell object that offers only ``feasible`` (no ``violations``) is not reported.
     """
-    if not hasattr(model.cell, "violations"):
+    if not isinstance(model.cell, CheckedCell):
         return ev
     from dataclasses import replace
 

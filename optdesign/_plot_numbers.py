@@ -141,7 +141,7 @@ def accuracy_map(model: KinematicModel, plan: Plan | NDArray[np.float64], grid: 
     lo, hi = np.asarray(model.lower, float), np.asarray(model.upper, float)
     n = model.n_joints
     xs, ys, vs = [], [], []
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     kept = 0
     if isinstance(model, PlanarModel) and cell is None:  # in a cell, q1 matters: sampled below
         # q1 only rotates the arm: rho of (0, q2..qn), points rotated by many q1.

@@ -31,7 +31,7 @@ def station_report(model: Any, q: Any) -> list[dict[str, Any]] | None:
     s = noise.assign(np.asarray(model.measure(q))[:, :npos].reshape(q.shape[0], -1, 3))
     B = model.weighted_jacobian(q)
     ld = C.log_det(C.information_matrix(B))
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     ok = None if cell is None else cell.feasible(model, q)
     out = []
     for k in range(noise.n_stations):

@@ -112,8 +112,8 @@ class Plan:
         lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
         r = np.where((r < lo) & (q >= lo), np.ceil(q / step) * step, r)   # inward, never across
         r = np.where((r > hi) & (q <= hi), np.floor(q / step) * step, r)
-        cell = getattr(model, "cell", None)
-        if cell is not None and hasattr(cell, "feasible"):
+        cell = model.cell
+        if cell is not None:
             lost = np.asarray(cell.feasible(model, q), bool) & ~np.asarray(cell.feasible(model, r), bool)
             r[lost] = q[lost]
         if degrees:  # the degree writer rounds to DEGREE_DECIMALS: give it the exact decimals

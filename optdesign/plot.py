@@ -295,7 +295,7 @@ def plot_poses(model: KinematicModel, plans: Plan | Sequence[Plan], out: str | P
     lines = [pose_polylines(model, p.q) for p in plans_]
     view = "silhouettes" if all(ln is not None for ln in lines) else "measured_points"
     dims = lines[0].shape[2] if view == "silhouettes" else min(3, model.n_meas)
-    cell = getattr(model, "cell", None) if dims == 3 else None
+    cell = model.cell if dims == 3 else None
     panels = _pose_panels(plans_, labels_, lines)
     k = len(panels)
     cols = k if len(plans_) > 1 else min(k, 3)

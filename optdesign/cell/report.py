@@ -49,7 +49,7 @@ def cell_report(model: Any, q: Any, cell: Any = None) -> CellReport:
     One call for ``evaluate`` and the CLI: ``rep.lines()`` for the text report,
     ``rep.to_dict()`` for ``--json``; both empty/feasible when there is no cell.
     """
-    cell = getattr(model, "cell", None) if cell is None else cell
+    cell = model.cell if cell is None else cell
     if cell is None:
         return CellReport(None)
     return CellReport(cell.violations(model, np.atleast_2d(np.asarray(q, dtype=float))))

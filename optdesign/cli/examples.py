@@ -23,7 +23,7 @@ def describe(model) -> str:  # noqa: ANN001
     if full is not model:
         params = f"{model.n_params} identifiable of {full.n_params} parameters"
     meas = ",".join(model.meas_names)
-    cell = ", in a measuring cell" if getattr(model, "cell", None) is not None else ""
+    cell = ", in a measuring cell" if model.cell is not None else ""
     return f"{kind}, {model.n_joints} joints, measures ({meas}), {params}{cell}"
 
 

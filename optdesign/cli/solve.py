@@ -342,7 +342,7 @@ def read_candidates(model: Any, path: Any) -> Any:
     where = f"the candidate file {str(path)!r}"
     plan = load_plan(path)
     q = plan.check_for(model, where=where)
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     if cell is not None and hasattr(cell, "require_feasible"):
         cell.require_feasible(model, q, f"the poses of {where}")
     return plan.replace(q=q)

@@ -4,7 +4,7 @@
 symbolic methods when they run.
 """
 
-from .base import LIMIT_TOL, KinematicModel, finite_difference_jacobian
+from .base import LIMIT_TOL, CheckedCell, KinematicModel, MeasuringCell, finite_difference_jacobian
 from .dh import dh_model, mdh_model
 from .identifiability import (BaseParameterModel, IdentifiabilityReport, identifiability_report,
                               identifiable_model, require_identifiable)
@@ -13,6 +13,6 @@ from .planar import PlanarModel
 from .spatial import SerialModel
 from .urdf import urdf_model
 
-__all__ = ["finite_difference_jacobian", "KinematicModel", "Measurement", "PlanarModel", "LIMIT_TOL", "SerialModel", "dh_model", "mdh_model",
+__all__ = ["finite_difference_jacobian", "KinematicModel", "MeasuringCell", "CheckedCell", "Measurement", "PlanarModel", "LIMIT_TOL", "SerialModel", "dh_model", "mdh_model",
            "urdf_model", "identifiable_model", "identifiability_report", "require_identifiable",
            "BaseParameterModel", "IdentifiabilityReport"]

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import copy
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,8 +23,31 @@ from ..errors import PlanError
 if TYPE_CHECKING:
     from typing import Self
 
-__all__ = ["KinematicModel", "LIMIT_TOL", "check_limits", "finite_difference_jacobian",
-           "model_fingerprint"]
+__all__ = ["KinematicModel", "MeasuringCell", "CheckedCell", "LIMIT_TOL", "check_limits",
+           "finite_difference_jacobian", "model_fingerprint"]
+
+@runtime_checkable
+class MeasuringCell(Protocol):
+    """What a measuring cell is to every method: which poses of a model it allows.
+
+    The least a user's cell implements (``model.with_setup(cell=...)``); the package's cells
+    (:class:`optdesign.cell.Cell`) are :class:`CheckedCell` instances. ``repr`` names the cell in the
+    caches' keys (equal cells, equal repr).
+    """
+
+    def feasible(self, model: Any, q: Any) -> NDArray[np.bool_]:
+        """(m,) whether each pose of ``q`` (m, n) is allowed."""
+        ...
+
+
+@runtime_checkable
+class CheckedCell(MeasuringCell, Protocol):
+    """A cell that also says why a pose is not allowed (the exact check a plan is reported by)."""
+
+    def violations(self, model: Any, q: Any) -> Any:
+        """The constraints each pose of ``q`` violates (:class:`optdesign.cell.Violations`)."""
+        ...
+
 
 #: Marks an argument of :meth:`KinematicModel.with_setup` that was not given.
 _KEEP: Any = object()
@@ -113,7 +136,7 @@ class KinematicModel(ABC):
 
     # -- the measuring set-up a robot file may attach ----------------------------
     @property
-    def cell(self) -> Any:
+    def cell(self) -> MeasuringCell | None:
         """The measuring cell (obstacles, workspace constraints) the robot stands in; None: none."""
         return self.__dict__.get("_cell")
 
@@ -141,6 +164,11 @@ class KinematicModel(ABC):
         """
         new = copy.copy(self)
         if cell is not _KEEP:
+            if cell is not None and not isinstance(cell, MeasuringCell):
+                from ..errors import InvalidInputError
+
+                raise InvalidInputError(f"A measuring cell must offer feasible(model, q); got "
+                                        f"{type(cell).__name__}.")
             object.__setattr__(new, "_cell", cell)
         if motion is not _KEEP:
             object.__setattr__(new, "_motion", motion)
@@ -348,7 +376,7 @@ def model_fingerprint(model: KinematicModel, *extra: Any) -> str:
     for arr in (lo, hi, np.round(B, 12), np.asarray(model.param_scales, dtype=float)):
         h.update(np.ascontiguousarray(arr).tobytes())
     h.update(repr((type(model).__name__, tuple(model.param_names), tuple(model.joint_names),
-                   repr(getattr(model, "cell", None))) + extra).encode())
+                   repr(model.cell)) + extra).encode())
     noise = getattr(model, "noise_model", None)
     if noise is not None:  # only then: the digests of the constant-noise models stay as they were
         h.update(noise.key().encode())

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from .._validation import check_int, readonly
 from ..errors import InvalidInputError, NotIdentifiableError
-from .base import KinematicModel, poses_needed
+from .base import KinematicModel, MeasuringCell, poses_needed
 
 __all__ = ["IdentifiabilityReport", "BaseParameterModel", "identifiability_report",
            "identifiable_model", "require_identifiable", "numerical_rank", "MarkerOnAxisWarning",
@@ -309,7 +309,7 @@ class BaseParameterModel(KinematicModel):
     # A set-up attached to the wrapper wins; otherwise the wrapped model's carries over, so
     # reducing a model to its base parameters keeps its cell and motion.
     @property
-    def cell(self) -> Any:
+    def cell(self) -> MeasuringCell | None:
         return self.__dict__["_cell"] if "_cell" in self.__dict__ else self.full.cell
 
     @property

@@ -28,6 +28,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from ..models import CheckedCell
 from ..motion import Motion, time_matrix
 
 __all__ = ["MoveChecker", "lever_arms", "check_step_m", "segments_safe", "segments_clear", "safety_of",
@@ -65,7 +66,7 @@ def safety_of(model: Any) -> Feasible | None:
     """
     import dataclasses
 
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     if cell is None:
         return None
     if dataclasses.is_dataclass(cell):
@@ -76,7 +77,7 @@ def safety_of(model: Any) -> Feasible | None:
                 return dataclasses.replace(cell, **drop).feasible
             except Exception:  # noqa: BLE001 - a cell that cannot be copied so: filter its columns
                 pass
-    if not hasattr(cell, "violations"):
+    if not isinstance(cell, CheckedCell):
         return cell.feasible
 
     def safe(model: Any, q: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -97,7 +98,7 @@ def gaps_of(model: Any, seed: int = 0) -> tuple[Gaps, NDArray[np.float64]] | Non
     gives none (its moves are then checked at every fixed step)."""
     import dataclasses
 
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     if cell is None or not hasattr(cell, "move_gaps") or not hasattr(cell, "gap_levers"):
         return None
     if dataclasses.is_dataclass(cell):
@@ -139,7 +140,7 @@ def lever_arms(model: Any, n_poses: int = 64, seed: int = 0, margin: float = 1.2
 
 def check_step_m(model: Any, fraction: float = FRACTION) -> float:
     """Largest travel (m) of any arm point between two samples: ``fraction`` of the smallest capsule radius."""
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     r = None if cell is None else getattr(cell, "link_radius", getattr(cell, "link_radius_m", None))
     if r is None:
         return DEFAULT_STEP_M
@@ -311,7 +312,7 @@ def segments_clear(model: Any, gaps: Gaps, gap_lev: NDArray[np.float64], qa: NDA
 
 def _has_shapes(model: Any) -> bool:
     """Whether the model's cell checks self-collision on URDF collision shapes."""
-    sc = getattr(getattr(model, "cell", None), "self_collision", None)
+    sc = getattr(model.cell, "self_collision", None)
     return getattr(sc, "meshes", None) is not None
 
 

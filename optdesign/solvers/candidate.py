@@ -51,7 +51,7 @@ def _is_kinds(value: Any) -> bool:
 
 def _feasible(model: Any) -> Any:
     """The model's measuring-cell filter ``q -> bool (m,)``, or None (no cell: every pose)."""
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     if cell is None:
         return None
     return lambda q: cell.feasible(model, q)

@@ -16,6 +16,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from ..models import CheckedCell
 from ..result import CONVERGED, INFEASIBLE, OPTIMAL, SOLVER_ERROR, USER_LIMIT, Result
 
 __all__ = ["joint_box", "cell_constraints", "feasible_rows", "repair", "enforce_cell",
@@ -33,7 +34,7 @@ _CACHE: dict[tuple[int, int], tuple[Any, Any, Callable[[Any], Any]]] = {}
 
 def joint_box(model: Any) -> tuple[Array, Array]:
     """The joint box a plan of ``model`` must stay in: the limits, shrunk by the cell's margins."""
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     if cell is None or not hasattr(cell, "joint_bounds"):
         return np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
     lo, hi = cell.joint_bounds(model)
@@ -43,7 +44,7 @@ def joint_box(model: Any) -> tuple[Array, Array]:
 def cell_constraints(model: Any) -> Callable[[Any], tuple[Any, Array, Array]] | None:
     """``constraints(Q) -> (g, lbg, ubg)`` on the symbolic (m, n) plan, from the cell's smooth
     rows of one pose applied to every pose; None when the model has no cell (or no rows)."""
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     if cell is None or not hasattr(cell, "constraint_function"):
         return None
     key = (id(cell), id(model))
@@ -74,7 +75,7 @@ FEASIBLE_SOURCE = "relaxation over the feasible poses of the cell (sampled + loc
 def cell_candidates(model: Any, n: int, rng: Any) -> Array | None:
     """``n`` candidate poses drawn feasible from the model's cell (uniform, at and near the
     margin-shrunk limits, vertices: see :mod:`optdesign.cell.sampling`); None without a cell."""
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     if cell is None or not hasattr(cell, "sample_feasible"):
         return None     # a cell offering only ``feasible``: the candidates are filtered
     return np.asarray(cell.sample_feasible(model, int(n), rng), dtype=float)
@@ -89,7 +90,7 @@ def random_start(model: Any, m: int, rng: np.random.Generator) -> Array:
 
 def feasible_rows(model: Any, q: Array) -> NDArray[np.bool_]:
     """True for each pose of ``q`` the model's cell accepts (all True without a cell)."""
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     q = np.atleast_2d(np.asarray(q, dtype=float))
     if cell is None:
         return np.ones(q.shape[0], dtype=bool)
@@ -99,11 +100,11 @@ def feasible_rows(model: Any, q: Array) -> NDArray[np.bool_]:
 def cell_verdict(model: Any, q: Any) -> str | None:
     """None when plan ``q`` satisfies the model's cell (or there is none / no plan); else one
     sentence naming the violated constraints and the first violating pose."""
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     if cell is None or q is None:
         return None
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    if not hasattr(cell, "violations"):         # a cell offering only ``feasible``
+    if not isinstance(cell, CheckedCell):         # a cell offering only ``feasible``
         bad = np.flatnonzero(~feasible_rows(model, q))
         return None if not bad.size else \
             f"{bad.size} of {q.shape[0]} poses of the plan violate the measuring cell; first pose {bad[0] + 1}"
@@ -209,7 +210,7 @@ def enforce_cell(problem: Any, res: Result) -> Result:
         return replace(res, info=info)
     bad = np.flatnonzero(~ok)
     said = str(cell_verdict(model, q))
-    counts = cell.violations(model, q).counts() if hasattr(cell, "violations") else {}
+    counts = cell.violations(model, q).counts() if isinstance(cell, CheckedCell) else {}
     info["cell"] = {"feasible": False, "violated": counts, "repaired_poses": []}
     if res.status not in (OPTIMAL, CONVERGED, USER_LIMIT):
         # Not a plan to repair (a Rule-2 seed, a pattern that ignores the cell): no plan.

@@ -30,9 +30,14 @@ noise_std_m = 2e-4
 SETUP_MODULE = '''
 CALLS = []
 
+class Cell(tuple):
+    def feasible(self, model, q):
+        return [True] * len(q)
+
+
 def parse_constraints(table, model, where):
     CALLS.append((dict(table), model.name, where))
-    return ("cell", table["z_min_m"])
+    return Cell(("cell", table["z_min_m"]))
 
 def parse_motion(table, model, where):
     return ("motion", table["speed"])
@@ -40,9 +45,24 @@ def parse_motion(table, model, where):
 
 
 # -- contract 1: the set-up carried by the model ---------------------------------------------------
+class _Cell:
+    """The least a cell offers (``feasible``); named so that a test can tell two apart."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def feasible(self, model, q):  # noqa: ANN001, ANN201
+        return np.ones(len(np.atleast_2d(q)), bool)
+
+    def __eq__(self, other: object) -> bool:
+        return other == self.name if isinstance(other, str) else NotImplemented
+
+    __hash__ = None  # type: ignore[assignment]
+
+
 def test_with_setup_copies_and_keeps_the_kinematics():
     m = load_example("paper-2dof")
-    c = m.with_setup(cell="C")
+    c = m.with_setup(cell=_Cell("C"))
     assert (c.cell, c.motion, m.cell, m.motion) == ("C", None, None, None) and type(c) is type(m)
     both = c.with_setup(motion="M")  # an argument not given is kept
     assert (both.cell, both.motion) == ("C", "M")
@@ -52,10 +72,10 @@ def test_with_setup_copies_and_keeps_the_kinematics():
 
 
 def test_base_parameter_model_keeps_and_forwards_the_setup():
-    full = load_example("ur5").full.with_setup(cell="C", motion="M")
+    full = load_example("ur5").full.with_setup(cell=_Cell("C"), motion="M")
     wrapped = identifiable_model(full)
     assert (wrapped.cell, wrapped.motion) == ("C", "M")      # from the wrapped model
-    over = wrapped.with_setup(cell="C2")
+    over = wrapped.with_setup(cell=_Cell("C2"))
     assert (over.cell, over.motion, wrapped.cell) == ("C2", "M", "C")
     q = full.random_poses(4, 2)
     assert np.array_equal(over.jacobian(q), wrapped.jacobian(q))

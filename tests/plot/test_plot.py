@@ -232,7 +232,8 @@ def test_poses_3d_draws_the_cell(tmp_path: Path) -> None:
     model = load_example("ur5")
     cell = SimpleNamespace(planes=[(np.array([0.0, 0.0, -0.3]), np.array([0.0, 0.0, 1.0]))],
                            marker_box=(np.array([-0.5, -0.5, -0.2]), np.array([0.5, 0.5, 0.7])),
-                           tracker_position=np.array([1.5, 0.5, 0.3]))
+                           tracker_position=np.array([1.5, 0.5, 0.3]),
+                           feasible=lambda model, q: np.ones(len(np.atleast_2d(q)), bool))
     if hasattr(model, "with_setup"):
         with_cell = model.with_setup(cell=cell)
     else:  # before the setup contract is merged: the attribute the picture reads
