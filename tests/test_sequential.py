@@ -311,7 +311,7 @@ def test_fewest_poses_sweep_shows_the_rms_task_error_of_a_std_target(two_dof):
 def test_the_screened_stages_after_the_methods_search_the_total_information(monkeypatch):
     """With measured poses the screened stages that follow the candidate methods (auto's
     refine) optimise M0 + M(new): their engine carries the prior."""
-    from optdesign.solvers import auto_search
+    from optdesign.solvers.auto import screened as auto_search
 
     seen = []
     real = auto_search.get_engine

@@ -67,7 +67,7 @@ def _value(model: PlanarModel, q: np.ndarray, criterion: str) -> float:
 def test_order_cross_criterion_and_candidate_sets(tight: PlanarModel, criterion: str,
                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     calls = Calls()
-    monkeypatch.setattr(A, "call_method", calls)
+    monkeypatch.setattr(A.methods, "call_method", calls)
     res = optdesign.design(tight, poses=12, method="auto", criterion=criterion, seed=0,
                            time_budget=None)
     names = [(n, c) for n, c, _ in calls.log]
@@ -88,7 +88,7 @@ def test_order_cross_criterion_and_candidate_sets(tight: PlanarModel, criterion:
 def test_options_rejected_by_a_method_are_reported_not_retried(tight: PlanarModel,
                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     calls = Calls(bound_source="hadamard", reject_options=True)
-    monkeypatch.setattr(A, "call_method", calls)
+    monkeypatch.setattr(A.methods, "call_method", calls)
     res = optdesign.design(tight, poses=12, method="auto", seed=0, time_budget=None)
     # Each method runs once with auto's options; a rejection is recorded and auto goes on.
     assert [(n, o) for n, _, o in calls.log] == [
@@ -101,7 +101,7 @@ def test_options_rejected_by_a_method_are_reported_not_retried(tight: PlanarMode
 
 def test_time_budget_skips_further_methods(tight: PlanarModel, monkeypatch: pytest.MonkeyPatch) -> None:
     calls = Calls(bound_source="hadamard")
-    monkeypatch.setattr(A, "call_method", calls)
+    monkeypatch.setattr(A.methods, "call_method", calls)
     res = optdesign.design(tight, poses=12, method="auto", seed=0, time_budget=1e-9)
     assert [n for n, _, _ in calls.log] == ["exchange"]
     assert "time budget" in res.info["sub_methods"]["relax"]["skipped"]
@@ -109,7 +109,7 @@ def test_time_budget_skips_further_methods(tight: PlanarModel, monkeypatch: pyte
 
 def test_user_options_are_passed_verbatim(tight: PlanarModel, monkeypatch: pytest.MonkeyPatch) -> None:
     calls = Calls()
-    monkeypatch.setattr(A, "call_method", calls)
+    monkeypatch.setattr(A.methods, "call_method", calls)
     optdesign.design(tight, poses=12, method="auto", seed=0, methods=("exchange",),
                      exchange_options={"starts": 5})
     assert calls.log == [("exchange", "D", {"starts": 5})]
@@ -139,7 +139,7 @@ def test_seed_at_bound_wins_unpolished(tight: PlanarModel, monkeypatch: pytest.M
         plan = Plan(best.plan.q, model.joint_names, model.name, name)
         return Result(plan, "optimal", "stand-in", name, criterion, evaluate(model, plan, b), b), 0.0, None
 
-    monkeypatch.setattr(A, "call_method", call)
+    monkeypatch.setattr(A.methods, "call_method", call)
     res = optdesign.design(tight, poses=12, method="auto", seed=0)
     assert res.status == "optimal" and res.info["winner"] == {"method": "exchange"}
     np.testing.assert_array_equal(res.plan.q, best.plan.q)

@@ -133,7 +133,7 @@ def test_a_background_run_stores_the_tight_bound_for_the_runs_after(arm, tmp_pat
     bound, still above the plan, with its smaller KW gap, and the same plan (the search does
     not depend on what the cache holds). Effort 0: its own bound on this arm is looser."""
     from optdesign.formats import cache
-    from optdesign.solvers.auto_search import BOUND_OPTIONS
+    from optdesign.solvers.auto.screened import BOUND_OPTIONS
 
     monkeypatch.setenv(cache.CACHE_ENV, str(tmp_path))
     relax_cache.clear_cache()
@@ -157,7 +157,7 @@ def test_a_background_run_stores_the_tight_bound_for_the_runs_after(arm, tmp_pat
 
 
 def _relaxation(arm):  # noqa: ANN001
-    from optdesign.solvers.auto_search import BOUND_OPTIONS
+    from optdesign.solvers.auto.screened import BOUND_OPTIONS
 
     return arm, 8, C.D, BOUND_OPTIONS[0]
 

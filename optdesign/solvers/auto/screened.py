@@ -1,50 +1,44 @@
-"""The state of an ``auto`` search and its steps for arms without narrow joints.
+"""The screened search: ``auto``'s strategy for arms without narrow joints.
 
-:class:`_Context` (what every step reads) and :class:`Search` (the search so far, each step
-returns a new one) are shared with :mod:`optdesign.solvers.auto`, as is :func:`polish_seeds`
-(IPOPT from seeds). The screened search (:func:`screens`, :func:`certify`,
-:func:`screened_search`) replaces the candidate methods when no joint is narrower than pi:
+When no joint that moves M is narrower than pi (no prior, no cell, D or A, the default
+methods: :func:`screens`), this replaces the candidate methods:
 
 * :func:`certify` -- the relaxation bound, computed once per model and effort and restated
-  for every pose count (:mod:`optdesign.solvers.relax_cache`);
+  for every pose count (:mod:`optdesign.solvers.relax_cache`), started beside the search
+  (:func:`start_bound`) and tightened by an earlier run's background relaxation
+  (:func:`tighten`);
 * :func:`screened_search` -- stages of random starts and restarts from perturbed winners,
   each a cheap L-BFGS-B local search (:mod:`optdesign.solvers.screen`), the best plans of
   each stage polished by IPOPT.
 
 The effort level (``AutoSettings.effort``) decides how many stages run and how tight the
-bound is; the time budget only caps the work.
+bound is; the time budget only caps the work. Under Rule 2 the same stages follow the
+candidate methods (:func:`refine`).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from .. import criteria
-from ..criteria import Bounds, Criterion
-from ..errors import OptdesignError
-from ..models import KinematicModel
-from ..result import CONVERGED, Result
-from .base import Problem
-from .feasibility import random_start
-from .nlp.engine import get_engine
-from .nlp.runs import RunRecord, Start, polish
-from .relax_cache import PendingRelaxation, relaxation_alongside, relaxation_design
-from .screen import Screened, perturbed, screen
-from .seeds import wide_joint_variants
+from ... import criteria
+from ...criteria import Criterion
+from ...errors import OptdesignError
+from ...models import KinematicModel
+from ...result import CONVERGED
+from ..feasibility import random_start
+from ..nlp.engine import get_engine
+from ..nlp.runs import Start
+from ..relax_cache import PendingRelaxation, relaxation_alongside, relaxation_design
+from ..screen import Screened, perturbed, screen
+from .state import DEFAULT_METHODS, Search, _Context, polish_seeds
 
-__all__ = ["EFFORT_NAMES", "STAGES", "BOUND_OPTIONS", "Search", "polish_seeds", "screens",
-           "screenable", "start_bound", "certify", "screened_search", "tighten", "refine"]
+__all__ = ["STAGES", "BOUND_OPTIONS", "screens", "screenable", "start_bound", "certify",
+           "screened_search", "tighten", "refine"]
 
-Seed = tuple[str, np.ndarray]
-#: The candidate methods auto runs by default (the screened search replaces them).
-DEFAULT_METHODS = ("exchange", "relax")
-
-#: The named effort levels.
-EFFORT_NAMES = {"fast": 0, "default": 1, "thorough": 2, "exhaustive": 3}
 #: The stages of the screened search (wide joints only): (random starts, restarts from
 #: perturbed winners) of each; effort e runs stages 0..e, so more effort only adds work.
 STAGES = ((8, 16), (8, 56), (16, 96), (32, 192))
@@ -66,101 +60,6 @@ BOUND_OPTIONS: tuple[dict[str, Any], ...] = (
     {"box_rounds": 1, "n_candidates": 1000, "starts": 1},
     {"box_rounds": 2, "starts": 1},
     {"starts": 1, "kw_gap": 3e-5, "box_rounds": 12})
-
-
-@dataclass(frozen=True)
-class _Context:
-    """What every step reads: the problem, the settings and facts derived from them once."""
-
-    problem: Problem
-    settings: Any                             # AutoSettings
-    m: int
-    free: np.ndarray
-    narrow: bool
-    t_start: float
-    deadline: float | None                    # max_time: a running NLP run is stopped
-    effort: int = 1
-    cap: float | None = None                  # time_budget: no new step starts after it
-    bound: PendingRelaxation | None = None    # the screened search's bound, started early
-
-    @property
-    def model(self) -> KinematicModel:
-        return self.problem.model
-
-    @property
-    def criterion(self) -> Criterion:
-        return self.problem.criterion
-
-    @property
-    def seed(self) -> int | None:
-        return self.problem.seed
-
-    @property
-    def prior(self) -> np.ndarray | None:
-        """``M0`` (SI): measured poses, tolerances; None without a prior."""
-        return self.problem.prior
-
-    def capped(self) -> bool:
-        """Whether the time budget is spent (no new step may start)."""
-        return self.cap is not None and time.perf_counter() > self.cap
-
-    def nlp_deadline(self) -> float | None:
-        """When the NLP must stop: the earlier of the hard limit and the budget."""
-        ends = [t for t in (self.deadline, self.cap) if t is not None]
-        return min(ends) if ends else None
-
-    @property
-    def n_variants(self) -> int:
-        n = self.settings.n_variants
-        return (0, 1, 2, 4)[self.effort] if n is None else int(n)
-
-
-
-@dataclass(frozen=True)
-class Search:
-    """The search so far; each step returns a new one.
-
-    ``bounds`` is the tightest bound known for every criterion; ``certified`` says whether the
-    asked criterion's bound comes from the model or from a run for that criterion (a
-    cross-criterion run's bound for it is valid but loose).
-    """
-
-    bounds: Bounds | None
-    certified: bool
-    rng: np.random.Generator
-    pending: tuple[Seed, ...] = ()            # pattern seeds, polished after the first method
-    seeds: tuple[Seed, ...] = ()
-    runs: tuple[RunRecord, ...] = ()
-    sub: tuple[tuple[str, dict[str, Any]], ...] = ()
-    done: bool = False                        # a plan reached the bound: nothing more to run
-    stopped: bool = False                     # the hard time limit stopped the NLP
-    nlp_seconds: float = 0.0
-    relaxed_by: str | None = None
-    winner: Result | None = None              # set when the pattern is already optimal
-
-    def with_sub(self, key: str, summary: dict[str, Any]) -> "Search":
-        return replace(self, sub=self.sub + ((key, summary),))
-
-
-def polish_seeds(ctx: _Context, search: Search, new: tuple[Seed, ...],
-                 cold: tuple[Start, ...] = ()) -> Search:
-    """IPOPT from new seeds (warm), their wide-joint variants and ``cold`` starts."""
-    if not new and not cold:
-        return search
-    s = ctx.settings
-    starts = [Start(q, label, "warm") for label, q in new]
-    starts += [Start(q, label, "cold") for label, q in
-               wide_joint_variants(ctx.model, list(new), ctx.n_variants, search.rng, ctx.free)]
-    starts += list(cold)
-    t0 = time.perf_counter()
-    got, stop = polish(ctx.model, starts, ctx.criterion, tol=float(s.tol), max_iter=int(s.max_iter),
-                       bounds=search.bounds, stop_at_bound=True, deadline=ctx.nlp_deadline(),
-                       prior=ctx.prior)
-    p = ctx.model.n_params
-    done = stop or any(ctx.criterion.reaches(r.value, search.bounds, p) for r in got)
-    return replace(search, runs=search.runs + tuple(got), done=search.done or done,
-                   stopped=search.stopped or stop,
-                   nlp_seconds=search.nlp_seconds + time.perf_counter() - t0)
 
 
 def screenable(model: KinematicModel, criterion: Criterion, settings: Any,
@@ -211,7 +110,7 @@ def tighten(ctx: _Context, search: Search) -> Search:
     """The result reported against the tight bound (the highest effort's relaxation) when an
     earlier run's background process stored it; else that process is started for the runs
     after this one. The search is done by now, so its plan depends on the effort alone."""
-    from . import relax_cache
+    from .. import relax_cache
 
     tight = BOUND_OPTIONS[-1]
     if ctx.effort >= len(BOUND_OPTIONS) - 1 or not search.certified:
@@ -325,4 +224,3 @@ def screened_search(ctx: _Context, search: Search) -> Search:
     summary = {"seconds": round(time.perf_counter() - t0, 6), "error": None, "status": None,
                "n_runs": len(pool), "stages": stages}
     return replace(search.with_sub("screen", summary), pending=())
-
