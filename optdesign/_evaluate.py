@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from ._validation import AnyOf, Bool, Instance, StrPath, Str, validate_params
+from ._validation import AnyOf, Bool, Instance, NoneOr, Options, StrPath, Str, validate_params
 from .models import CheckedCell
 from .models import KinematicModel as _KM
 from . import criteria as C
@@ -23,6 +23,7 @@ __all__ = ["evaluate"]
 
 
 @validate_params({"robot": AnyOf(Instance(_KM, what="a KinematicModel"), StrPath()),
+                  "bounds": NoneOr(AnyOf(Instance(C.Bounds, what="a Bounds"), Options("auto"))),
                   "check_limits": Bool(), "where": Str()})
 def evaluate(robot: Any, plan: Any, bounds: C.Bounds | str | None = "auto", check_limits: bool = True, *,
              prior: Any = None, task: Any = None, where: str = "evaluate") -> Evaluation:

@@ -15,7 +15,7 @@ import numpy as np
 
 from ._augment import build_prior
 from ._design import design
-from ._validation import check_choice, check_int
+from ._validation import AnyOf, Instance, Int, NoneOr, Real, Str, StrPath, check_choice, check_int, validate_params
 from .errors import InvalidInputError
 from .limits import check_limit
 from .io import as_model
@@ -41,6 +41,13 @@ def _target(target_std_m: Any, target_std_rad: Any, target_rms_m: Any) -> Target
     return Target(num(target_std_m), num(target_std_rad), num(target_rms_m))
 
 
+_TARGET = NoneOr(Real(0, None, closed="neither"))
+
+
+@validate_params({"robot": AnyOf(Instance(KinematicModel, what="a KinematicModel"), StrPath()),
+                  "target_std_m": _TARGET, "target_std_rad": _TARGET, "target_rms_m": _TARGET,
+                  "criterion": Str(), "method": Str(), "max_poses": Int(1, None),
+                  "seed": NoneOr(Int(0, None))})
 def fewest_poses(robot: KinematicModel | str | Path, target_std_m: float | None = None,
                  target_std_rad: float | None = None, target_rms_m: float | None = None, *,
                  criterion: str = "D", method: str = "auto", max_poses: int = 60,

@@ -48,11 +48,16 @@ def _valid_calls():
         "plot_std": (plot.plot_std, (m, q), {}),
         "plot_accuracy_map": (plot.plot_accuracy_map, (m, q), {}),
         "order_plan": (optdesign.order_plan, (m, q), {}),
+        "fewest_poses": (optdesign.fewest_poses, ("paper-2dof", 2e-4), {"method": "exchange", "max_poses": 8}),
     }
 
 
 PUBLIC = ("design", "select", "select_continuous", "evaluate", "simulate", "load_robot", "load_example",
-          "load_plan", "plot_poses", "plot_std", "plot_accuracy_map", "order_plan")
+          "load_plan", "plot_poses", "plot_std", "plot_accuracy_map", "order_plan", "fewest_poses")
+
+#: The share of the public functions' parameters (``optdesign.__all__``, ``*args`` and
+#: ``**options`` aside) declared with ``validate_params``; it may only rise.
+DECLARED_SHARE = 0.65
 
 
 def _bad_calls():
@@ -77,6 +82,22 @@ def test_every_declared_public_parameter_rejects_its_bad_values_in_one_line():
             fn(*args, **kwargs)
         msg = str(info.value)
         assert "\n" not in msg and f"'{param}'" in msg, (case_id, msg)
+
+
+def test_most_public_parameters_are_declared():
+    import inspect
+
+    declared = total = 0
+    for name in optdesign.__all__:
+        fn = getattr(optdesign, name)
+        if not inspect.isfunction(fn):
+            continue
+        spec = getattr(fn, "__optdesign_constraints__", {})
+        params = [p for p, v in inspect.signature(fn).parameters.items()
+                  if v.kind not in (v.VAR_POSITIONAL, v.VAR_KEYWORD)]
+        total += len(params)
+        declared += sum(p in spec for p in params)
+    assert total > 60 and declared / total >= DECLARED_SHARE, (declared, total)
 
 
 @pytest.mark.parametrize("name", PUBLIC)
