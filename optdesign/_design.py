@@ -37,7 +37,7 @@ def check_pose_count(model: KinematicModel, poses: Any) -> int:
 
 @stop_on_ctrl_c()   # Ctrl-C anywhere in the call is never lost (see optdesign._interrupt)
 @validate_params({"robot": AnyOf(Instance(KinematicModel, what="a KinematicModel"), StrPath()),
-                  "poses": NoneOr(Int()), "method": Str(), "criterion": Str(),
+                  "poses": NoneOr(Int()), "criterion": Str(),
                   "seed": NoneOr(Int(0, None))})
 def design(robot: KinematicModel | str | Path, poses: int | None = None, method: str = "auto",
            criterion: str = "D", seed: int | None = None, *, measured: Any = None,
