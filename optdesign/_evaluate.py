@@ -10,7 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from ._validation import AnyOf, Bool, Instance, StrPath, Str, validate_params
+from ._validation import AnyOf, Bool, Instance, NoneOr, Options, StrPath, Str, validate_params
+from .models import CheckedCell
 from .models import KinematicModel as _KM
 from . import criteria as C
 from .evaluation import Evaluation
@@ -22,6 +23,7 @@ __all__ = ["evaluate"]
 
 
 @validate_params({"robot": AnyOf(Instance(_KM, what="a KinematicModel"), StrPath()),
+                  "bounds": NoneOr(AnyOf(Instance(C.Bounds, what="a Bounds"), Options("auto"))),
                   "check_limits": Bool(), "where": Str()})
 def evaluate(robot: Any, plan: Any, bounds: C.Bounds | str | None = "auto", check_limits: bool = True, *,
              prior: Any = None, task: Any = None, where: str = "evaluate") -> Evaluation:
@@ -37,10 +39,11 @@ def evaluate(robot: Any, plan: Any, bounds: C.Bounds | str | None = "auto", chec
         The bounds the efficiencies are measured against. ``"auto"`` (default): those of
         this problem (m poses, the prior, the task criterion, the measuring cell) as
         :func:`optdesign.design` reports them (:func:`optdesign._certified_bounds.report_bounds`,
-        one function for both): the bounds the design of this problem last reported, else
-        the model's closed-form bound (planar chains; with a prior its form that includes
-        ``M0``), else the bound ``design(robot, m, method="relax", seed=0)`` certifies
-        (computed once, then cached); in a cell, the estimate over its feasible poses
+        one function for both): the tightest proven bounds known for this problem (the
+        model's closed-form bound for planar chains, with a prior its form that includes
+        ``M0``; those the design of this problem last reported; the bound
+        ``design(robot, m, method="relax", seed=0)`` certifies, computed once and cached,
+        for any plan but that design's own, whose numbers stay the design's); in a cell, the estimate over its feasible poses
         (widened with the plan's poses when they beat it) and the proven box bound beside it.
         None: no computed bound, only the closed-form one (as
         :func:`optdesign.evaluation.evaluate`; spatial arms get n/a efficiencies).
@@ -100,7 +103,7 @@ def with_cell(model: Any, ev: Evaluation) -> Evaluation:
         from ._stations import station_report
 
         ev = replace(ev, station_report=station_report(model, ev.q, ev.stations))
-    if not hasattr(model.cell, "violations"):
+    if not isinstance(model.cell, CheckedCell):
         return ev
     from .cell import cell_report
     from .cell.report import CellReport

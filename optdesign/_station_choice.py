@@ -68,7 +68,7 @@ def feasible_per_station(model: Any, q: Any) -> NDArray[np.bool_]:
     a cell with one tracker gives every station its verdict)."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
     S = max(station_count(model), 1)
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     if cell is None:
         return np.ones((q.shape[0], S), dtype=bool)
     cells = single_station_cells(cell)
@@ -81,7 +81,7 @@ def feasible_per_station(model: Any, q: Any) -> NDArray[np.bool_]:
 def feasible_at(model: Any, q: Any, stations: Any) -> NDArray[np.bool_]:
     """True for each pose the cell accepts as seen from its station (m,)."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     if cell is None:
         return np.ones(q.shape[0], dtype=bool)
     cells = single_station_cells(cell)

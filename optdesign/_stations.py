@@ -35,7 +35,7 @@ def station_report(model: Any, q: Any, stations: Any = None) -> list[dict[str, A
     s = nearest_stations(model, q) if stations is None else noise.check_stations(stations, q.shape[0])
     B = model.weighted_jacobian(q, s)
     ld = C.log_det(C.information_matrix(B))
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     ok = None if cell is None else feasible_at(model, q, s)
     out = []
     for k in range(noise.n_stations):

@@ -407,7 +407,7 @@ def read_candidates(model: Any, path: Any) -> Any:
     q = plan.check_for(model, where=where)
     from .._station_choice import station_count
 
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     # with several tracker stations a candidate is a pose with each station that sees it
     if cell is not None and hasattr(cell, "require_feasible") and station_count(model) < 2:
         cell.require_feasible(model, q, f"the poses of {where}")

@@ -52,7 +52,7 @@ def _is_kinds(value: Any) -> bool:
 
 def _feasible(model: Any) -> Any:
     """The model's measuring-cell filter ``q -> bool (m,)``, or None (no cell: every pose)."""
-    cell = getattr(model, "cell", None)
+    cell = model.cell
     if cell is None:
         return None
     return lambda q: cell.feasible(model, q)
@@ -98,7 +98,7 @@ def _jacobian_of(model: Any) -> Any:
     kernels for the box searches (:func:`optdesign.candidates.box.fd_blocks`) when CasADi
     can build them for this model."""
     from ..candidates.box import BoxJacobian
-    from .nlp.engine import pose_derivatives
+    from ..kernels.pose import pose_derivatives
 
     return BoxJacobian(model.weighted_jacobian, pose_derivatives(model))
 
