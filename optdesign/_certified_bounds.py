@@ -22,13 +22,16 @@ bound its design reported.
 
 The certified relaxation takes seconds for a 6-joint arm, so it is cached the same way:
 keyed by a fingerprint of the model (its weighted Jacobian at fixed probe poses, which holds
-the kinematics and the noise, its joint limits, parameters and measuring cell), the pose
-count and the prior (the user's cache folder, or the folder the environment variable
-``OPTDESIGN_CACHE_DIR`` names; never inside the package).
+the kinematics and the noise, its joint limits, parameters and measuring cell) and the prior
+(the user's cache folder, or the folder the environment variable ``OPTDESIGN_CACHE_DIR``
+names; never inside the package). Without a prior the relaxation does not depend on the pose
+count (its weights sum to one): it is kept once, for one pose, and restated for every count,
+as :mod:`optdesign.solvers.relax_cache` does for ``auto``; with a prior, per pose count.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -74,20 +77,53 @@ def _relax_crit(criterion: Any) -> C.Criterion:
 
 def _relax_bounds(model: KinematicModel, m: int, prior: Any = None, criterion: Any = None
                   ) -> C.Bounds:
-    """The bounds ``design(model, m, method="relax", seed=SEED)`` reports, with ``prior`` fixed."""
-    from .candidates import CandidateSettings
-    from .solvers.candidate import bound_kind, box_design
+    """The bounds ``design(model, m, method="relax", seed=SEED)`` reports, with ``prior`` fixed.
 
-    # The bounds are fixed before the exact design and its polish: skip the polish.
+    Its certified relaxation alone: the exact design and its polish that follow in ``relax``
+    do not change them.
+    """
+    from .candidates import CandidateSettings
+    from .solvers.candidate import bound_kind, box_relaxation
+
     st_fast = CandidateSettings.from_options({"polish": False}, "evaluate")
-    out, source = box_design(model, m, _relax_crit(criterion), st_fast,
-                             np.random.default_rng(SEED), "relax", prior=prior, where="evaluate")
+    box, source = box_relaxation(model, m, _relax_crit(criterion), st_fast,
+                                 np.random.default_rng(SEED), prior=prior, where="evaluate")
+    b = box.bounds(m)
     kind = bound_kind(source)
     if prior is not None:
         source = "augmentation (prior information fixed)" if source == "relaxation" else \
             f"augmentation (prior information fixed), {source}"
-    return C.Bounds(out.bounds.log_det_max, out.bounds.a_min, source, dict(out.bounds.linear_min),
-                    kind=kind)
+    return C.Bounds(b.log_det_max, b.a_min, source, dict(b.linear_min), kind=kind)
+
+
+def _restated(b: C.Bounds, k0: float, k: float, p: int) -> C.Bounds:
+    """Bounds ``b`` of every plan of ``k0`` poses restated for ``k`` poses, without a prior:
+    the relaxation's weights sum to one, so k poses scale its information by k (D: ``+ p log
+    (k / k0)``, A and linear criteria: ``* k0 / k``)."""
+    r = k0 / float(k)
+    return C.Bounds(b.log_det_max + p * math.log(k / k0), b.a_min * r, b.source,
+                    {n: v * r for n, v in b.linear_min.items()}, dict(b.sources), b.kind,
+                    dict(b.kinds))
+
+
+def _bounds_for(model: KinematicModel, m: int, prior: Any, criterion: Any, *extra: Any,
+                cached_only: bool = False) -> C.Bounds | None:
+    """The relaxation bounds of :func:`_relax_bounds` for m poses, cached.
+
+    Without a prior they are kept once per model (its cell included) and criterion, for one
+    pose (:func:`_restated`), and restated for every m: a sweep over pose counts, or a design
+    and the ``evaluate`` of a plan of another size, relax once. With a prior (measured poses,
+    tolerances) the bound depends on m through ``M0 / m``: kept per m.
+    """
+    w = _digest(getattr(criterion, "W", None))
+    if prior is not None:
+        key = model_fingerprint(model, m, *extra, _digest(prior), w)
+        return _cached(key, None if cached_only else
+                       (lambda: _relax_bounds(model, m, prior, criterion)))
+    key = model_fingerprint(model, 1, *extra, "per pose", w)
+    b = _cached(key, None if cached_only else
+                (lambda: _restated(_relax_bounds(model, m, None, criterion), m, 1, model.n_params)))
+    return None if b is None else _restated(b, 1, m, model.n_params)
 
 
 def _to_json(b: C.Bounds | None) -> dict[str, Any] | None:
@@ -141,9 +177,7 @@ def certified_bounds(model: KinematicModel, m: int, prior: Any = None,
     if prior is None and m * model.n_meas < model.n_params:
         return None
     box = model if model.cell is None else model.with_setup(cell=None)
-    key = model_fingerprint(box, m, _digest(prior), _digest(getattr(criterion, "W", None)))
-    return C.tightest(closed, _cached(key, None if cached_only else
-                                      (lambda: _relax_bounds(box, m, prior, criterion))))
+    return C.tightest(closed, _bounds_for(box, m, prior, criterion, cached_only=cached_only))
 
 
 def feasible_estimate(model: KinematicModel, m: int, prior: Any = None,
@@ -154,9 +188,8 @@ def feasible_estimate(model: KinematicModel, m: int, prior: Any = None,
 
     if model.cell is None:
         return None
-    key = model_fingerprint(model, m, "cell", _digest(prior), _digest(getattr(criterion, "W", None)))
     try:
-        b = _cached(key, lambda: _relax_bounds(model, m, prior, criterion))
+        b = _bounds_for(model, m, prior, criterion, "cell")
     except OptdesignError:
         return None        # too few feasible poses to relax over: the plan's own widen it
     if b is None:

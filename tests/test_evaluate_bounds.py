@@ -104,18 +104,20 @@ def test_disk_cache_under_the_users_folder(ur5_relax, tmp_path, monkeypatch) -> 
     monkeypatch.setattr(CB, "_MEMORY", {})  # a new process: nothing in memory
     monkeypatch.setattr(CB, "_KNOWN", {})   # (nor the bounds its designs reported)
     monkeypatch.setattr(CB, "_relax_bounds", lambda mdl, m, *a: C.Bounds(600.0, 1e-9, "relaxation"))
-    assert optdesign.evaluate(model, res.plan).bounds.log_det_max == 600.0
+    assert optdesign.evaluate(model, res.plan).bounds.log_det_max == pytest.approx(600.0, abs=1e-9)
     files = list((tmp_path / "cache").glob("bounds-*.json"))
-    assert len(files) == 1 and json.loads(files[0].read_text())["log_det_max"] == 600.0
+    # Kept for one pose (without a prior every pose count restates it): 600 - p log M.
+    per_pose = json.loads(files[0].read_text())["log_det_max"]
+    assert len(files) == 1 and per_pose == pytest.approx(600.0 - model.n_params * np.log(M), abs=1e-9)
     monkeypatch.setattr(CB, "_MEMORY", {})  # another new process: only the disk remembers
     monkeypatch.setattr(CB, "_KNOWN", {})
     monkeypatch.setattr(CB, "_relax_bounds", lambda mdl, m, *a: pytest.fail("recomputed"))
-    assert optdesign.evaluate(model, res.plan).bounds.log_det_max == 600.0
+    assert optdesign.evaluate(model, res.plan).bounds.log_det_max == pytest.approx(600.0, abs=1e-9)
     files[0].write_text("{not json")  # a damaged cache file is computed again, not trusted
     monkeypatch.setattr(CB, "_MEMORY", {})
     monkeypatch.setattr(CB, "_KNOWN", {})
     monkeypatch.setattr(CB, "_relax_bounds", lambda mdl, m, *a: C.Bounds(601.0, 1e-9, "relaxation"))
-    assert optdesign.evaluate(model, res.plan).bounds.log_det_max == 601.0
+    assert optdesign.evaluate(model, res.plan).bounds.log_det_max == pytest.approx(601.0, abs=1e-9)
     # never inside the package
     import pathlib
     assert not list(pathlib.Path(optdesign.__file__).parent.rglob("bounds-*.json"))

@@ -7,13 +7,14 @@ add local maxima of the sensitivity, a certificate over the whole box and a loca
 
 from __future__ import annotations
 
-from typing import Callable
+from dataclasses import dataclass
+from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .._threads import with_single_blas_thread
-from ..criteria import Criterion
+from ..criteria import Bounds, Criterion
 from .box import BoxJacobian, polish_in_box
 from .certificate import bounds_for
 from .feasible_box import certify_feasible
@@ -21,10 +22,10 @@ from .pipeline import (REPORTED, EngineOutcome, _exact, _info, _relax, _value, c
                        check_identifiable)
 from .poses import Feasible
 from .relax import RelaxOutcome, kw_threshold
-from .scaling import normalise
+from .scaling import Scale, normalise
 from .settings import CandidateSettings
 
-__all__ = ["design_in_box"]
+__all__ = ["design_in_box", "relax_in_box", "BoxRelaxation"]
 
 Array = NDArray[np.float64]
 Index = NDArray[np.int64]
@@ -115,27 +116,68 @@ def _box_rounds(jacn: Callable[[Array], Array], lo: Array, hi: Array, q_c: Array
     return rel, val, smax, q_c, Bn, rounds_done, added
 
 
-@with_single_blas_thread
-def design_in_box(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: Array, B: Array,
-                  k: int, crit: Criterion, scales: Array, settings: CandidateSettings,
-                  rng: np.random.Generator, method: str = "relax", *,
-                  prior: Array | None = None, feasible: Feasible | None = None,
-                  periodic: Array | None = None,
-                  where: str = "select_continuous") -> EngineOutcome:
-    """Choose k poses in the box [lo, hi] from candidate poses q_c (N, n), ``B = jac(q_c)``.
+@dataclass(frozen=True)
+class BoxRelaxation:
+    """The relaxation of :func:`design_in_box` over a box, certified, before any exact design.
 
-    ``jac`` is batched (m, n) -> (m, r, p); a :class:`~optdesign.candidates.box.BoxJacobian`
-    with ``derivatives`` (``q -> (B, dB)``, dB (m, n, r, p)) gives the local searches those
-    exact derivatives instead of central differences. The bound is certified over the box to the
-    accuracy of the local search of the sensitivity; with ``settings.polish`` the best few
-    distinct exchange optima are polished together in the box. ``feasible`` (optional,
-    ``q -> bool (m,)``): the candidates are taken as feasible already; box maxima and
-    polished plans are kept only when it accepts them. ``periodic`` (optional, (n,) bool)
-    marks joints spanning a full turn in which the blocks are 2 pi-periodic: the local
-    searches do not stop at their limits.
+    Without prior information it does not depend on the pose count k (the weights sum to one):
+    :meth:`bounds` restates its bounds for any k.
     """
-    p = B.shape[2]
+
+    rel: RelaxOutcome
+    fig: dict[Criterion, tuple[float, float]]   # criterion -> (value, max sensitivity), normalised
+    q_c: Array                                   # the candidates with the poses the rounds added
+    Bn: Array                                    # their normalised blocks
+    scale: Scale
+    rounds: int
+    added: int
+
+    def bounds(self, k: int, source: str = "relaxation") -> Bounds:
+        """The certified bounds for every plan of k poses (caller's units)."""
+        return self.scale.bounds(bounds_for(self.fig, self.Bn.shape[2], k), source)
+
+
+#: Box relaxations of recent calls with a ``memo`` key (:func:`relax_in_box`), most recent last.
+_BOXED: dict[tuple[Any, ...], BoxRelaxation] = {}
+_BOXED_SIZE = 8
+
+
+def _memo_key(memo: str, lo: Array, hi: Array, q_c: Array, B: Array, crit: Criterion,
+              scales: Array, st: CandidateSettings, periodic: Array | None) -> tuple[Any, ...]:
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=16)
+    for a in (lo, hi, q_c, B, scales, np.zeros(0) if periodic is None else periodic):
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+        h.update(repr(np.shape(a)).encode())
+    return (memo, h.hexdigest(), crit, st.relax_solver, st.tol, st.max_iter, st.kw_gap,
+            st.box_rounds, st.box_starts)
+
+
+@with_single_blas_thread
+def relax_in_box(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: Array, B: Array,
+                 k: int, crit: Criterion, scales: Array, settings: CandidateSettings, *,
+                 prior: Array | None = None, feasible: Feasible | None = None,
+                 periodic: Array | None = None, where: str = "select_continuous",
+                 memo: str | None = None) -> BoxRelaxation:
+    """The certified relaxation of :func:`design_in_box` (its box rounds and KW figures).
+
+    ``memo`` names what ``jac`` and ``feasible`` are (e.g. the model's fingerprint, its cell
+    included): without a prior the result is then kept per (memo, box, candidates, blocks,
+    criterion, settings) and a later call with the same ones (another pose count, the next
+    candidate method from the same seed) reuses it. Nothing here draws random numbers, so a
+    reused relaxation leaves every later result as it would have been.
+    """
     check_count(B.shape[0], k, where)
+    key = None
+    if memo is not None and prior is None:
+        key = _memo_key(memo, lo, hi, q_c, B, crit, scales, settings, periodic)
+        hit = _BOXED.pop(key, None)
+        if hit is not None:
+            _BOXED[key] = hit
+            if k * B.shape[1] < B.shape[2]:       # the rank was checked when it was kept
+                check_identifiable(hit.Bn, k, where)
+            return hit
     Bn, scale = normalise(B)
     prior_n = scale.information(prior)
     check_identifiable(Bn, k, where, prior_n)
@@ -156,7 +198,44 @@ def design_in_box(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: Arra
                                                  scales, settings.box_starts, prior_k, feasible,
                                                  periodic)
             fig[other] = (v_o, s_o)
-    bounds = scale.bounds(bounds_for(fig, p, k), "relaxation")
+    for a in (rel.weights, q_c, Bn):
+        a.setflags(write=False)          # shared by every caller of a kept relaxation
+    out = BoxRelaxation(rel, fig, q_c, Bn, scale, rounds_done, added)
+    if key is not None:
+        _BOXED[key] = out
+        while len(_BOXED) > _BOXED_SIZE:
+            _BOXED.pop(next(iter(_BOXED)))
+    return out
+
+
+@with_single_blas_thread
+def design_in_box(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: Array, B: Array,
+                  k: int, crit: Criterion, scales: Array, settings: CandidateSettings,
+                  rng: np.random.Generator, method: str = "relax", *,
+                  prior: Array | None = None, feasible: Feasible | None = None,
+                  periodic: Array | None = None,
+                  where: str = "select_continuous", memo: str | None = None) -> EngineOutcome:
+    """Choose k poses in the box [lo, hi] from candidate poses q_c (N, n), ``B = jac(q_c)``.
+
+    ``jac`` is batched (m, n) -> (m, r, p); a :class:`~optdesign.candidates.box.BoxJacobian`
+    with ``derivatives`` (``q -> (B, dB)``, dB (m, n, r, p)) gives the local searches those
+    exact derivatives instead of central differences. The bound is certified over the box to the
+    accuracy of the local search of the sensitivity (:func:`relax_in_box`, kept per ``memo``);
+    with ``settings.polish`` the best few
+    distinct exchange optima are polished together in the box. ``feasible`` (optional,
+    ``q -> bool (m,)``): the candidates are taken as feasible already; box maxima and
+    polished plans are kept only when it accepts them. ``periodic`` (optional, (n,) bool)
+    marks joints spanning a full turn in which the blocks are 2 pi-periodic: the local
+    searches do not stop at their limits.
+    """
+    p = B.shape[2]
+    box = relax_in_box(jac, lo, hi, q_c, B, k, crit, scales, settings, prior=prior,
+                       feasible=feasible, periodic=periodic, where=where, memo=memo)
+    rel, fig, q_c, Bn, scale = box.rel, box.fig, box.q_c, box.Bn, box.scale
+    prior_n = scale.information(prior)
+    prior_k = None if prior_n is None else prior_n / k
+    val, smax = fig[crit]
+    bounds = box.bounds(k)
     out, pool = _exact(Bn, rel.weights, k, crit, scales, method, rng, settings, where, prior_n,
                        prior_k, None)
     poses = q_c[out.indices]
@@ -174,7 +253,7 @@ def design_in_box(jac: Callable[[Array], Array], lo: Array, hi: Array, q_c: Arra
                 poses, value = cand_q, v
     hit = out.hit_limit or (not rel.converged and rel.iterations >= settings.max_iter)
     info = _info(q_c.shape[0], rel, out, pool, fig, p, k)
-    info.update(box_rounds=rounds_done, box_added=added, polished=bool(settings.polish),
+    info.update(box_rounds=box.rounds, box_added=box.added, polished=bool(settings.polish),
                 relax_gap_box=float(crit.kw_gap(val, smax, p)),
                 kw_gap=float(crit.kw_gap(val, smax, p)), kw_gap_target=settings.kw_gap)
     return EngineOutcome(out.indices, value, bounds, crit.efficiency(value, bounds, p), hit, rel,

@@ -22,6 +22,7 @@ from .. import criteria as C
 from ..candidates import CandidateSettings, design_in_box, design_on_blocks, make_candidates
 from ..errors import PlanError
 from ..limits import check_limit
+from ..models.base import model_fingerprint
 from ..plan import Plan
 from ..result import OPTIMAL, USER_LIMIT, Result, status_for
 from .base import Method, Problem
@@ -102,6 +103,19 @@ def _jacobian_of(model: Any) -> Any:
     return BoxJacobian(model.weighted_jacobian, pose_derivatives(model))
 
 
+def _box_setup(model: Any, n_candidates: int, kinds: Any, rng: np.random.Generator
+               ) -> tuple[Any, Any, Any, Any, Any, Any]:
+    """(feasible filter, candidates, their blocks, box lower, upper, periodic joints)."""
+    feasible = _feasible(model)
+    cand_q = cell_candidates(model, n_candidates, rng)
+    if cand_q is None:
+        cand_q = make_candidates(model, n_candidates, kinds, rng, feasible=feasible).q
+    lo, hi = joint_box(model)
+    cand_q = np.array(cand_q)
+    return (feasible, cand_q, np.asarray(model.weighted_jacobian(cand_q), dtype=float), lo, hi,
+            _periodic_in(model, lo, hi))
+
+
 def box_design(model: Any, k: int, crit: Any, st: CandidateSettings, rng: np.random.Generator,
                pipeline: str, prior: Any = None, where: str = "design") -> tuple[Any, str]:
     """The candidate pipeline over the model's joint box (or its cell's feasible poses).
@@ -109,19 +123,33 @@ def box_design(model: Any, k: int, crit: Any, st: CandidateSettings, rng: np.ran
     Returns the engine's outcome and the source of its bound (:func:`bound_kind` of it says
     whether it is proven). The one place that sets the
     candidates, box, periodic joints and feasibility up, so that ``evaluate``'s certified
-    bound (:mod:`optdesign._certified_bounds`) is exactly the one ``relax`` reports.
+    bound (:mod:`optdesign._certified_bounds`) is exactly the one ``relax`` reports. The
+    relaxation is kept per model (its cell included) and candidates: a second method from the
+    same seed, or another pose count, reuses it (the same numbers).
     """
-    feasible = _feasible(model)
-    cand_q = cell_candidates(model, st.n_candidates, rng)
-    if cand_q is None:
-        cand_q = make_candidates(model, st.n_candidates, st.kinds, rng, feasible=feasible).q
-    lo, hi = joint_box(model)
-    out = design_in_box(_jacobian_of(model), lo, hi, np.array(cand_q),
-                        np.asarray(model.weighted_jacobian(cand_q), dtype=float), k, crit,
+    feasible, cand_q, B, lo, hi, periodic = _box_setup(model, st.n_candidates, st.kinds, rng)
+    out = design_in_box(_jacobian_of(model), lo, hi, cand_q, B, k, crit,
                         np.asarray(model.param_scales, dtype=float), st, rng, pipeline,
-                        prior=prior, feasible=feasible, periodic=_periodic_in(model, lo, hi),
-                        where=where)
+                        prior=prior, feasible=feasible, periodic=periodic,
+                        where=where, memo=model_fingerprint(model))
     return out, ("relaxation" if feasible is None else FEASIBLE_SOURCE)
+
+
+def box_relaxation(model: Any, k: int, crit: Any, st: CandidateSettings, rng: np.random.Generator,
+                   prior: Any = None, where: str = "design") -> tuple[Any, str]:
+    """The certified relaxation of :func:`box_design` alone (no exact design: a bound only).
+
+    Returns the :class:`~optdesign.candidates.pipeline_box.BoxRelaxation` (its ``bounds(k)``
+    are those :func:`box_design` reports, for any k without a prior) and the bound's source.
+    """
+    from ..candidates.pipeline_box import relax_in_box
+
+    feasible, cand_q, B, lo, hi, periodic = _box_setup(model, st.n_candidates, st.kinds, rng)
+    box = relax_in_box(_jacobian_of(model), lo, hi, cand_q, B, k, crit,
+                       np.asarray(model.param_scales, dtype=float), st, prior=prior,
+                       feasible=feasible, periodic=periodic, where=where,
+                       memo=model_fingerprint(model))
+    return box, ("relaxation" if feasible is None else FEASIBLE_SOURCE)
 
 
 def bound_kind(source: str) -> str:
