@@ -43,7 +43,7 @@ from .models import KinematicModel
 from .models.base import model_fingerprint as fingerprint
 
 __all__ = ["certified_bounds", "feasible_estimate", "report_bounds", "model_fingerprint",
-           "CACHE_ENV", "SEED"]
+           "CACHE_ENV", "SEED", "PendingBoxBound", "BOX_WAIT_S"]
 
 #: The seed of the candidates, as ``design(..., method="relax", seed=SEED)``.
 SEED = 0
@@ -106,6 +106,15 @@ def _restated(b: C.Bounds, k0: float, k: float, p: int) -> C.Bounds:
                     dict(b.kinds))
 
 
+def _bound_key(model: KinematicModel, m: int, prior: Any, criterion: Any, *extra: Any
+               ) -> tuple[str, bool]:
+    """(the cache key of :func:`_bounds_for`'s figures, whether they are kept for one pose)."""
+    w = _digest(getattr(criterion, "W", None))
+    if prior is not None:
+        return model_fingerprint(model, m, *extra, _digest(prior), w), False
+    return model_fingerprint(model, 1, *extra, "per pose", w), True
+
+
 def _bounds_for(model: KinematicModel, m: int, prior: Any, criterion: Any, *extra: Any,
                 cached_only: bool = False) -> C.Bounds | None:
     """The relaxation bounds of :func:`_relax_bounds` for m poses, cached.
@@ -115,12 +124,10 @@ def _bounds_for(model: KinematicModel, m: int, prior: Any, criterion: Any, *extr
     and the ``evaluate`` of a plan of another size, relax once. With a prior (measured poses,
     tolerances) the bound depends on m through ``M0 / m``: kept per m.
     """
-    w = _digest(getattr(criterion, "W", None))
-    if prior is not None:
-        key = model_fingerprint(model, m, *extra, _digest(prior), w)
+    key, per_pose = _bound_key(model, m, prior, criterion, *extra)
+    if not per_pose:
         return _cached(key, None if cached_only else
                        (lambda: _relax_bounds(model, m, prior, criterion)))
-    key = model_fingerprint(model, 1, *extra, "per pose", w)
     b = _cached(key, None if cached_only else
                 (lambda: _restated(_relax_bounds(model, m, None, criterion), m, 1, model.n_params)))
     return None if b is None else _restated(b, 1, m, model.n_params)
@@ -285,3 +292,97 @@ def _clear_memory() -> None:
     """Forget the in-memory caches (tests)."""
     _MEMORY.clear()
     _KNOWN.clear()
+
+
+#: Longest wait (s), at the end of a design in a cell, for the proven box bound computed
+#: beside it (:class:`PendingBoxBound`); then the result reports the estimate alone and says so.
+BOX_WAIT_S = 300.0
+
+
+def _box_main(conn: Any, model: KinematicModel, m: int, prior: Any, criterion: Any) -> None:
+    """The forked process: the proven box bound's cached figures, sent back (and stored on disk)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the caller stops it (Ctrl-C reaches both)
+    try:
+        certified_bounds(model, m, prior, criterion)
+        box = model if model.cell is None else model.with_setup(cell=None)
+        key, _ = _bound_key(box, m, prior, criterion)
+        conn.send(("ok", key, _MEMORY.get(key)))
+    except BaseException:  # noqa: BLE001 - the caller computes it itself and sees the error
+        conn.send(("failed", None, None))
+    finally:
+        conn.close()
+
+
+class PendingBoxBound:
+    """The proven box bound of a design in a cell (:func:`certified_bounds`), computed in a
+    forked process on a spare core while the design searches (Linux, two or more cores;
+    otherwise nothing starts and :func:`report_bounds` computes it when asked, as before).
+
+    :meth:`wait` puts the result where :func:`certified_bounds` finds it; it returns False
+    when the process did not finish within its time limit (the bound is then not known).
+    """
+
+    def __init__(self, model: KinematicModel, m: int, prior: Any, criterion: Any) -> None:
+        import warnings
+
+        from .solvers.relax_cache import _spare_core
+
+        self._proc, self._conn = None, None
+        if not _spare_core() or certified_bounds(model, m, prior, criterion, cached_only=True) \
+                is not None or (prior is None and m * model.n_meas < model.n_params):
+            return
+        import multiprocessing as mp
+
+        fork = mp.get_context("fork")
+        self._conn, child = fork.Pipe(duplex=False)
+        try:
+            self._proc = fork.Process(target=_box_main, args=(child, model, m, prior, criterion),
+                                      daemon=True, name="optdesign-box-bound")
+            with warnings.catch_warnings():
+                # As for the relaxation beside auto's search (solvers.relax_cache): the threads
+                # of this process are BLAS pools, restarted around the fork.
+                warnings.filterwarnings("ignore", r".*multi-threaded.*fork", DeprecationWarning)
+                self._proc.start()
+        except OSError:                  # no process to be had: computed when asked
+            self._proc = None
+        finally:
+            child.close()
+
+    @property
+    def alongside(self) -> bool:
+        """Whether a process computes the bound beside the caller."""
+        return self._proc is not None
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait up to ``timeout`` s (default :data:`BOX_WAIT_S`) and keep what the process
+        sent; False when it was still computing (it is then stopped)."""
+        if self._proc is None:
+            return True
+        got = None
+        try:
+            if self._conn.poll(BOX_WAIT_S if timeout is None else max(0.0, float(timeout))):
+                got = self._conn.recv()
+        except (EOFError, OSError):      # the process died: computed when asked
+            got = ("failed", None, None)
+        finally:
+            self.cancel(wait=got is not None)
+        if got is None:
+            return False
+        if got[0] == "ok" and got[2] is not None:
+            _MEMORY[got[1]] = got[2]
+        return True
+
+    def cancel(self, wait: bool = False) -> None:
+        """Stop the process (if any) and release it; ``wait``: let it exit by itself first."""
+        if self._proc is not None:
+            if wait:
+                self._proc.join(5.0)
+            if self._proc.is_alive():
+                self._proc.terminate()
+            self._proc.join()
+            self._proc = None
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None

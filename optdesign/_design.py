@@ -87,13 +87,38 @@ def design(robot: KinematicModel | str | Path, poses: int | None = None, method:
                                      prior_std=prior_std, task=task, options=options)
     t0 = time.perf_counter()
     with single_blas_thread():
-        res = backend.solve(problem)
+        box_job = _box_bound_alongside(problem)
+        try:
+            res = backend.solve(problem)
+        except BaseException:
+            if box_job is not None:
+                box_job.cancel()
+            raise
         if res.solve_time_s == 0.0:
             res = replace(res, solve_time_s=time.perf_counter() - t0)
-        return finish(problem, res)
+        return finish(problem, res, box_job)
 
 
-def finish(problem: Problem, res: Result) -> Result:
+def _box_bound_alongside(problem: Problem) -> Any:
+    """In a cell, the proven box bound :func:`finish` reports, started beside the method
+    (:class:`optdesign._certified_bounds.PendingBoxBound`); None when there is no cell, no
+    spare core, the bound is known already, or its pose count is not known yet (a prior and
+    no ``poses``: the method chooses them)."""
+    from ._certified_bounds import PendingBoxBound
+
+    if problem.cell is None:
+        return None
+    m = problem.poses
+    if m is None and problem.prior is None:     # kept for one pose: any count that identifies
+        m = max(int(problem.model.default_poses),
+                -(-problem.model.n_params // max(1, problem.model.n_meas)))
+    if m is None:
+        return None
+    job = PendingBoxBound(problem.model, int(m), problem.prior, problem.criterion)
+    return job if job.alongside else None
+
+
+def finish(problem: Problem, res: Result, box_job: Any = None) -> Result:
     """The one post-processing of every method's result (scipy's post-process, cvxpy's invert).
 
     1. The measuring cell: a violating plan is repaired or dropped (:func:`enforce_cell`);
@@ -104,17 +129,29 @@ def finish(problem: Problem, res: Result) -> Result:
     3. ONE evaluation with the prior, the task and the cell report.
     4. The status through :func:`optdesign.result.status_for`: ``optimal`` only against a
        proven bound reached to tolerance.
+
+    ``box_job``: the proven box bound computed beside the method (:func:`_box_bound_alongside`),
+    waited for here up to :data:`optdesign._certified_bounds.BOX_WAIT_S`; past it the result
+    reports the estimate alone, and its message and ``info["box_bound"]`` say so.
     """
-    from ._certified_bounds import report_bounds
+    from ._certified_bounds import BOX_WAIT_S, report_bounds
     from ._evaluate import with_cell
     from .evaluation import evaluate
 
     # The criterion's name, whatever a method (a user's plugin too) put there.
-    res = enforce_cell(problem, replace(res, criterion=problem.criterion.name))
+    try:
+        res = enforce_cell(problem, replace(res, criterion=problem.criterion.name))
+    except BaseException:
+        if box_job is not None:
+            box_job.cancel()
+        raise
     if res.status == INFEASIBLE and res.plan is not None:
         res = replace(res, plan=None, evaluation=None)   # infeasible: no plan, by one rule
     if res.plan is None:
+        if box_job is not None:
+            box_job.cancel()
         return res
+    box_late = box_job is not None and not box_job.wait()
     model, crit = problem.model, problem.criterion
     q = res.plan.q
     # A bound over the user's candidate poses is this problem's only: not remembered for
@@ -123,7 +160,7 @@ def finish(problem: Problem, res: Result) -> Result:
     # Without a cell no relaxation is added to a method's run (its time stays its own): a
     # result without a proven bound says so, unless one is already known for this problem.
     bounds, box = report_bounds(model, q, problem.prior, crit, res.bounds, remember=not user_poses,
-                                compute=problem.cell is not None)
+                                compute=problem.cell is not None and not box_late)
     task = crit if getattr(crit, "W", None) is not None else None
     ev = evaluate(model, res.plan, bounds, prior=problem.prior_info, task=task, where="design")
     ev = with_task_rms(with_cell(model, replace(ev, box_bounds=box)), problem.task_w)
@@ -133,6 +170,10 @@ def finish(problem: Problem, res: Result) -> Result:
                          "n_measured": problem.prior_info.n_measured,
                          "rank": problem.prior_info.rank()}
     status, message = _status(problem, res, ev, bounds, box)
+    if box_late and box is None:
+        info["box_bound"] = f"not ready within {BOX_WAIT_S:g} s: not reported"
+        message = (f"{message} The proven bound over the joint box was not ready within "
+                   f"{BOX_WAIT_S:g} s: only the estimate over the cell's feasible poses is reported.")
     method = res.method
     if problem.method == "auto" and res.method != "auto":   # auto handed the problem on
         info["sub_method"] = res.method
