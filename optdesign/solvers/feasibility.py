@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from ..result import CONVERGED, INFEASIBLE, OPTIMAL, SOLVER_ERROR, USER_LIMIT, Result
 
-__all__ = ["joint_box", "cell_constraints", "feasible_rows", "repair", "enforce_cell",
+__all__ = ["joint_box", "cell_constraints", "CellRows", "feasible_rows", "repair", "enforce_cell",
            "widened_estimate", "REPAIR_CANDIDATES"]
 
 Array = NDArray[np.float64]
@@ -26,9 +26,9 @@ Array = NDArray[np.float64]
 #: Feasible poses drawn to replace the violating poses of a plan.
 REPAIR_CANDIDATES = 2000
 
-# One CasADi function per (cell, model): the NLP's solver cache keys on the constraints
-# callable, so the same callable must come back for the same cell.
-_CACHE: dict[tuple[int, int], tuple[Any, Any, Callable[[Any], Any]]] = {}
+# One CellRows per (cell, model): the NLP's solver cache keys on the constraints callable,
+# so the same callable must come back for the same cell.
+_CACHE: dict[tuple[int, int], tuple[Any, Any, "CellRows | None"]] = {}
 
 
 def joint_box(model: Any) -> tuple[Array, Array]:
@@ -40,9 +40,58 @@ def joint_box(model: Any) -> tuple[Array, Array]:
     return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
 
 
-def cell_constraints(model: Any) -> Callable[[Any], tuple[Any, Array, Array]] | None:
+class CellRows:
+    """``rows(Q) -> (g, lbg, ubg)`` on the symbolic (m, n) plan: the cell's smooth rows of one
+    pose applied to every pose (the NLP's ``constraints``), with the same rows per pose for
+    an NLP that assembles them itself (:meth:`per_pose`).
+
+    :meth:`per_pose` gives three functions of one pose: the rows ``g(q)``, their Jacobian
+    ``dg/dq`` (its sparsity CasADi's) and the upper triangle of the Hessian of ``lam . g``;
+    compiled like the engine's pose kernels (:mod:`.nlp.compiled`: generated C, built once
+    per robot + cell in the background, checked against the virtual machine when loaded),
+    the virtual machine's until the library is ready.
+    """
+
+    def __init__(self, model: Any, fn: Any, lbg: Array, ubg: Array) -> None:
+        self.model, self.fn, self.lbg, self.ubg = model, fn, lbg, ubg
+        self._rows: tuple[list[Any], str | None] | None = None
+        self._path: Any = None
+
+    def __call__(self, Q: Any) -> tuple[Any, Array, Array]:
+        import casadi as ca
+
+        m = int(Q.shape[0])
+        G = self.fn.map(m)(Q.T)                 # (k, m): pose j in column j
+        return ca.reshape(G, -1, 1), np.tile(self.lbg, m), np.tile(self.ubg, m)
+
+    def _functions(self) -> list[Any]:
+        import casadi as ca
+
+        n = int(self.fn.size1_in(0))
+        q, lam = ca.SX.sym("q", n), ca.SX.sym("lam", self.lbg.size)
+        g = self.fn(q)
+        return [ca.Function("cell_g", [q], [g]),
+                ca.Function("cell_jac_g", [q], [ca.jacobian(g, q)]),
+                ca.Function("cell_hess_g", [q, lam], [ca.triu(ca.hessian(ca.dot(lam, g), q)[0])])]
+
+    def per_pose(self) -> tuple[list[Any], str | None]:
+        """([g, dg/dq, triu Hessian of lam . g] of one pose, the compiled stage or None)."""
+        from .nlp import compiled
+
+        if self._rows is None:
+            funcs = self._functions()
+            self._path = compiled.library_path(self.model, [f.name() for f in funcs])
+            self._rows = compiled.kernels(self.model, funcs, path=self._path)
+        elif compiled.kernels_ready(self._path, self._rows[1]):
+            self._rows = compiled.kernels(self.model, self._functions(), path=self._path,
+                                          build=False)
+        return self._rows
+
+
+def cell_constraints(model: Any) -> "CellRows | None":
     """``constraints(Q) -> (g, lbg, ubg)`` on the symbolic (m, n) plan, from the cell's smooth
-    rows of one pose applied to every pose; None when the model has no cell (or no rows)."""
+    rows of one pose applied to every pose (a :class:`CellRows`); None when the model has no
+    cell (or no rows)."""
     cell = getattr(model, "cell", None)
     if cell is None or not hasattr(cell, "constraint_function"):
         return None
@@ -52,17 +101,7 @@ def cell_constraints(model: Any) -> Callable[[Any], tuple[Any, Array, Array]] | 
         return hit[2]
     fn, lbg, ubg = cell.constraint_function(model)
     lbg, ubg = np.asarray(lbg, dtype=float).reshape(-1), np.asarray(ubg, dtype=float).reshape(-1)
-
-    def constraints(Q: Any) -> tuple[Any, Array, Array]:
-        import casadi as ca
-
-        m = int(Q.shape[0])
-        if lbg.size == 0:
-            return ca.DM.zeros(0, 1), np.zeros(0), np.zeros(0)
-        G = fn.map(m)(Q.T)                      # (k, m): pose j in column j
-        return ca.reshape(G, -1, 1), np.tile(lbg, m), np.tile(ubg, m)
-
-    out = None if lbg.size == 0 else constraints
+    out = None if lbg.size == 0 else CellRows(model, fn, lbg, ubg)
     _CACHE[key] = (cell, model, out)           # keeps both alive: the ids stay theirs
     return out
 

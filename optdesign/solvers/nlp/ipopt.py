@@ -256,7 +256,13 @@ def build_solver(engine: Engine, profile: str, hessian: str, tol: float, max_ite
     x = ca.MX.sym("x", N)
     nlp: dict[str, Any] = {"x": x, "f": f_cb(x)}
     g_fn, lbg, ubg = None, np.zeros(0), np.zeros(0)
-    if constraints is not None:
+    rows = getattr(constraints, "per_pose", None)
+    h_g = None
+    if rows is not None:            # the same rows per pose: assembled here, block by block
+        g_vm, g, jac, h_g, lbg, ubg = _pose_rows(rows()[0], x, m, n, constraints)
+        g_fn = ca.Function("optdesign_nlp_g", [x], [g])
+        nlp["g"] = g_vm
+    elif constraints is not None:
         # Row-major (m, n) plan from the flat x (CasADi reshapes column-major).
         g, lbg, ubg = constraints(ca.reshape(x, n, m).T)
         g = ca.vec(ca.MX(g))
@@ -271,10 +277,13 @@ def build_solver(engine: Engine, profile: str, hessian: str, tol: float, max_ite
     ipopt.update(PROFILES[profile])
     opts: dict[str, Any] = {"print_time": False, "grad_f": g_cb, "ipopt": ipopt,
                             "iteration_callback": stop}
+    if rows is not None:
+        opts["jac_g"] = ca.Function("optdesign_nlp_jac_g", [x, ca.MX.sym("p", 0, 1)], [g, jac],
+                                    ["x", "p"], ["g", "jac_g_x"])
     keep: list[Any] = [f_cb, g_cb, stop]
     if h_cb is not None:
         keep.append(h_cb)
-        opts["hess_lag"] = h_cb if g_fn is None else _hess_with_constraints(h_cb, x, nlp["g"])
+        opts["hess_lag"] = h_cb if g_fn is None else _hess_with_constraints(h_cb, x, nlp["g"], h_g)
         keep.append(opts["hess_lag"])
     else:
         ipopt["hessian_approximation"] = "limited-memory"
@@ -282,13 +291,36 @@ def build_solver(engine: Engine, profile: str, hessian: str, tol: float, max_ite
     return Solver(engine, solver, stop, lbg, ubg, g_fn, keep)
 
 
-def _hess_with_constraints(h_cb: Any, x: Any, g: Any) -> Any:
-    """The Lagrangian's Hessian: the engine's (objective) plus CasADi's of ``lam_g . g``."""
+def _pose_rows(funcs: list[Any], x: Any, m: int, n: int, rows: Any) -> tuple[Any, ...]:
+    """(g by the virtual machine, g, its Jacobian, ``lam_g -> triu Hessian of lam_g . g``, lbg,
+    ubg) of the plan x from
+    the per-pose functions ``funcs`` (rows, their Jacobian, their Hessian's upper triangle):
+    pose j's rows are rows j k .. j k + k - 1 of g and depend on x[j n .. j n + n - 1] only,
+    so the Jacobian and the Hessian are block diagonal (each block with its own sparsity)."""
+    G, JG, HG = funcs
+    Q = ca.reshape(x, n, m)                      # column j: pose j (x is the row-major plan)
+    k = int(G.size1_out(0))
+    g = ca.vec(G.map(m)(Q))
+    jac = ca.diagcat(*ca.horzsplit(JG.map(m)(Q), n))
+
+    def hess(lam_g: Any) -> Any:
+        return ca.diagcat(*ca.horzsplit(HG.map(m)(Q, ca.reshape(lam_g, k, m)), n))
+
+    # The problem's own g stays the virtual machine's function of the rows (nlpsol derives
+    # its multipliers' gradients from it; a compiled function has no derivatives); IPOPT's
+    # iterations call g, its Jacobian and the Hessian through the functions above.
+    g_vm = ca.vec(rows.fn.map(m)(Q))
+    return g_vm, g, jac, hess, np.tile(rows.lbg, m), np.tile(rows.ubg, m)
+
+
+def _hess_with_constraints(h_cb: Any, x: Any, g: Any, h_rows: Any = None) -> Any:
+    """The Lagrangian's Hessian: the engine's (objective) plus that of ``lam_g . g``: CasADi's,
+    or ``h_rows(lam_g)`` when the rows come per pose (:func:`_pose_rows`)."""
     p = ca.MX.sym("p", 0, 1)
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", g.numel())
     h_obj = h_cb(x, p, lam_f, ca.MX(0, 1))
-    h_g = ca.triu(ca.hessian(ca.dot(lam_g, g), x)[0])
+    h_g = ca.triu(ca.hessian(ca.dot(lam_g, g), x)[0]) if h_rows is None else h_rows(lam_g)
     return ca.Function("optdesign_nlp_hess_l_g", [x, p, lam_f, lam_g], [h_obj + h_g],
                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
@@ -304,7 +336,9 @@ def get_solver(model: KinematicModel, m: int, criterion: Criterion, profile: str
 
     criterion = get(criterion)
     engine = get_engine(model, m, criterion, prior)
+    # Rows compiled since the last build (CellRows.per_pose) make a new solver, as new kernels do.
+    rows_stage = constraints.per_pose()[1] if hasattr(constraints, "per_pose") else None
     key = ("solver", id(model), m, criterion, engine.kernel_stage, profile, hessian, float(tol), int(max_iter),
-           None if prior is None else np.asarray(prior, dtype=float).tobytes(), constraints)
+           None if prior is None else np.asarray(prior, dtype=float).tobytes(), constraints, rows_stage)
     return _SOLVERS.get(key, model,
                         lambda: build_solver(engine, profile, hessian, tol, max_iter, constraints))
