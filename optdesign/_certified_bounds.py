@@ -305,14 +305,28 @@ def _box_main(conn: Any, model: KinematicModel, m: int, prior: Any, criterion: A
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the caller stops it (Ctrl-C reaches both)
     try:
-        certified_bounds(model, m, prior, criterion)
         box = model if model.cell is None else model.with_setup(cell=None)
+        _compile_now(box)
+        certified_bounds(model, m, prior, criterion)
         key, _ = _bound_key(box, m, prior, criterion)
         conn.send(("ok", key, _MEMORY.get(key)))
     except BaseException:  # noqa: BLE001 - the caller computes it itself and sees the error
         conn.send(("failed", None, None))
     finally:
         conn.close()
+
+
+def _compile_now(model: KinematicModel) -> None:
+    """The robot's pose kernels, compiled here (their quick stage, about a second) unless on
+    disk or being built: the box bound's local searches call them thousands of times, several
+    times faster compiled than in CasADi's virtual machine. Nothing when CasADi is missing."""
+    try:
+        from .solvers.nlp import compiled
+        from .solvers.nlp.pose_kernels import pose_functions
+
+        compiled.kernels(model, pose_functions(model), now=True)
+    except (ImportError, AttributeError, NotImplementedError):
+        pass
 
 
 class PendingBoxBound:

@@ -80,7 +80,8 @@ class CellRows:
 
         if self._rows is None:
             funcs = self._functions()
-            self._path = compiled.library_path(self.model, [f.name() for f in funcs])
+            self._path = compiled.library_path(self.model, [f.name() for f in funcs],
+                                               repr(self.model.cell))
             self._rows = compiled.kernels(self.model, funcs, path=self._path)
         elif compiled.kernels_ready(self._path, self._rows[1]):
             self._rows = compiled.kernels(self.model, self._functions(), path=self._path,

@@ -62,15 +62,21 @@ def _compiler() -> str | None:
     return shutil.which("cc") or shutil.which("gcc")
 
 
-def library_path(model: KinematicModel, names: Sequence[str]) -> Path | None:
+def library_path(model: KinematicModel, names: Sequence[str], *extra: Any) -> Path | None:
     """Where the compiled kernels of ``model`` live (None: the disk cache is off): the
-    ``-O2`` library; the quick ``-O0`` one, until it is built, is :func:`quick_path` of it."""
+    ``-O2`` library; the quick ``-O0`` one, until it is built, is :func:`quick_path` of it.
+
+    Keyed by the robot without its measuring cell (the pose kernels do not depend on it: one
+    library serves the robot in every cell, and its box bound); kernels that depend on the
+    cell name it in ``extra``."""
     folder = cache.cache_dir()
     if folder is None:
         return None
     import casadi as ca
 
-    key = model_fingerprint(model, "kernels", tuple(names), _VERSION, ca.__version__)
+    if getattr(model, "cell", None) is not None and hasattr(model, "with_setup"):
+        model = model.with_setup(cell=None)
+    key = model_fingerprint(model, "kernels", tuple(names), *extra, _VERSION, ca.__version__)
     return folder / f"kernels-{key}.so"
 
 
