@@ -126,16 +126,19 @@ def run_suite(quick: bool = False, only: Sequence[str] | None = None, out_dir: P
 
 def clear_memory_caches() -> None:
     """Forget what this process keeps in memory between calls: relaxation bounds, engines,
-    evaluate's certified bounds and select's relaxations (the disk cache is left as it is)."""
+    evaluate's certified bounds, select's and the box searches' relaxations and the cells'
+    NLP rows (the disk cache is left as it is)."""
     from .. import _certified_bounds
-    from ..candidates import pipeline
-    from ..solvers import relax_cache
+    from ..candidates import pipeline, pipeline_box
+    from ..solvers import feasibility, relax_cache
     from ..solvers.nlp.engine import clear_engines
 
     relax_cache.clear_cache()
     clear_engines()
     _certified_bounds._clear_memory()
     pipeline._RELAXED.clear()
+    pipeline_box._BOXED.clear()
+    feasibility._CACHE.clear()
 
 
 @contextlib.contextmanager

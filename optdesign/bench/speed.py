@@ -197,9 +197,13 @@ def run(ctx: Context) -> dict[str, Any]:
     rows = [r for r in AUTO_ROWS if r[6] or not ctx.quick]
     auto = [_auto_row(ctx, r) for r in rows]
     sel = _select_rows(ctx)
+    from . import speed_cells
+
+    cells = speed_cells.run(ctx)
     refs = load_references(ctx)      # read last: the references may be refreshed meanwhile
     out: dict[str, Any] = {"name": NAME, "references_generated": refs.get("generated"),
-                           "auto": [score_row(a, refs) for a in auto], "select": sel}
+                           "auto": [score_row(a, refs) for a in auto], "select": sel,
+                           "cells": cells}
     out["approx_gaps"] = {k: {"kw_gap_box": v.get("kw_gap_box"), "kw_gap_candidates": v.get("kw_gap_candidates")}
                           for k, v in refs.get("approx", {}).items()}
     return out
@@ -235,6 +239,10 @@ def markdown(d: dict[str, Any], baseline_s: float) -> str:
     lines.append(md_table(["k", "status", "D-eff (own bound)", "time (s)", "time (x baseline)"],
                           [[r["k"], r["status"], fmt(r.get("d_efficiency"), ".4f"), fmt(r["time_s"], ".3f"),
                             fmt(r["time_x"], ".0f")] for r in s["rows"]]))
+    if d.get("cells"):
+        from . import speed_cells
+
+        lines.append(speed_cells.markdown(d["cells"]))
     if d.get("approx_gaps"):
         lines += ["", "KW gaps the reference approximate designs reach (over their candidates / "
                   "with the box maxima of the sensitivity): " + "; ".join(
@@ -266,4 +274,24 @@ def rescore(out_dir: str | Path) -> Path:
     data["approx_gaps"] = {k: {"kw_gap_box": v.get("kw_gap_box"), "kw_gap_candidates": v.get("kw_gap_candidates")}
                            for k, v in refs.get("approx", {}).items()}
     atomic_write(path, json.dumps(data, indent=1) + "\n")
+    return write_report(out)
+
+
+def refresh_cells(out_dir: str | Path) -> Path:
+    """Run the cell part of the section (:mod:`.speed_cells`) alone and store it in the stored
+    ``results/speed.json`` of ``out_dir`` (``"benchmarks"`` for the committed one: never
+    assumed), then rewrite REPORT.md; the auto rows are not run again."""
+    from . import speed_cells, write_report
+    from ..errors import InvalidInputError
+    from ..formats.files import atomic_write
+    from .common import jsonable
+
+    out = Path(out_dir)
+    path = out / "results" / "speed.json"
+    if not path.is_file():
+        raise InvalidInputError(f"refresh_cells: no stored speed run {str(path)!r}.")
+    data = json.loads(path.read_text())
+    ctx = Context(quick=bool(data.get("quick")), out_dir=out, baseline_s=data.get("baseline_s", float("nan")))
+    data["cells"] = speed_cells.run(ctx)
+    atomic_write(path, json.dumps(jsonable(data), indent=1) + "\n")
     return write_report(out)
