@@ -255,11 +255,35 @@ def _scaling_big(r: Results) -> list[tuple[str, str]]:
              f"{big['greedy']['d_eff']:.3f}); the bound alone {big['bound_time_s']:.1f} s")]
 
 
+def _speed_cells(r: Results) -> list[tuple[str, str]]:
+    c = r["speed"].get("cells")
+    if not c or not c.get("designs"):
+        return []
+    unit = float(c["numpy_unit_cpu_s"])
+
+    def t(x: float) -> str:
+        return f"{x:.1f} s ({x / unit:.0f}x)"
+
+    parts = [f"`{d['robot']}` {d['poses']} poses first run {t(d['first_cpu_s'])}, later "
+             f"{t(d['later_cpu_s'])}" for d in c["designs"]]
+    e, f = c.get("evaluate"), c.get("fewest")
+    if e:
+        parts.append(f"`evaluate` new cell {t(e['new_cpu_s'])}, again {t(e['again_cpu_s'])}")
+    if f:
+        parts.append(f"fewest poses {f['poses']} in {t(f['first_cpu_s'])}, "
+                     f"{f['of_one_design']:.1f}x one design")
+    ok = all(d[k]["feasible"] for d in c["designs"] for k in ("first", "later"))
+    return [("measuring cells, CPU time (x a numpy workload)",
+             "; ".join(parts) + ("; every pose feasible (exact check)" if ok else "; NOT every pose feasible")
+             + " (`speed` section, medians of 3)")]
+
+
 #: (sections needed, row maker) in the order of the table.
 ROWS: tuple[tuple[tuple[str, ...], Callable[[Results], list[tuple[str, str]]]], ...] = (
     (("table1",), _table1), (("fig1",), _fig1), (("scaling",), _scaling_pattern), (("speed",), _tight),
     (("speed",), _spatial_speed), (("speed",), _bounds), (("cells",), _cells), (("sequential",), _sequential),
     (("ordering",), _ordering), (("peers",), _peers), (("speed",), _speed_select), (("scaling",), _scaling_big),
+    (("speed",), _speed_cells),
 )
 
 

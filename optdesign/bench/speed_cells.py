@@ -29,8 +29,11 @@ DESIGN_ROWS: tuple[tuple[str, str, str, int, str, bool], ...] = (
 )
 #: The tracker cell of the evaluate and fewest-poses rows (and its pose count).
 TRACKER, TRACKER_POSES = "fanuc-lrmate200id-cell", 30
-#: Runs of each figure (the median is reported); one in a quick run.
+#: Runs of each figure (the median is reported); one in a quick run, and for the fewest-poses
+#: sweep (many designs).
 REPEATS = 3
+#: Longest wait (s) for the kernel builds of a first run before its later runs.
+COMPILE_WAIT_S = 300.0
 
 
 def cpu_now() -> float:
@@ -74,10 +77,11 @@ def _plan_figures(model: Any, res: Any) -> dict[str, Any]:
             "box_a_eff": None if ev is None else ev.box_a_efficiency,
             "log_det": None if ev is None else ev.log_det,
             "feasible": q is not None and bool(model.cell.feasible(model, q).all()),
+            "task_rms_m": None if ev is None else ev.task_rms_m,
             "box_bound": res.info.get("box_bound", "reported")}
 
 
-def _first_and_later(ctx: Context, run: Callable[[], Any], first_only: bool = False
+def _first_and_later(ctx: Context, run: Callable[[], Any]
                      ) -> tuple[list[float], list[float], Any, Any]:
     """(first-run CPU times, later-run CPU times, the first and the last outputs)."""
     from . import clear_memory_caches, fresh_caches
@@ -87,14 +91,14 @@ def _first_and_later(ctx: Context, run: Callable[[], Any], first_only: bool = Fa
     firsts, laters, first_out, last = [], [], None, None
     for i in range(n):
         # every first run but the last stops its background builds (a later run waits for them)
-        keep = i == n - 1 and not first_only
+        keep = i == n - 1
         with fresh_caches(stop_background=not keep):
             out, t = _timed(run)
             firsts.append(t)
             first_out = out if first_out is None else first_out
             if keep:
                 if not ctx.quick:        # a quick run's later run reads what is ready, nothing more
-                    compiled.wait(600.0)
+                    compiled.wait(COMPILE_WAIT_S)
                 for _ in range(n):
                     clear_memory_caches()
                     last, t = _timed(run)
@@ -114,23 +118,22 @@ def _design_row(ctx: Context, row: tuple) -> dict[str, Any]:
            "first_cpu_s": float(np.median(firsts)), "later_cpu_s": float(np.median(laters)),
            "first_runs": firsts, "later_runs": laters,
            "first": _plan_figures(model, first), "later": _plan_figures(model, later),
-           "same_plan": bool(np.array_equal(first.plan.q, later.plan.q))}
+           "same_plan": bool(np.array_equal(first.plan.q, later.plan.q)),
+           "plan_q": np.asarray(later.plan.q).tolist()}
     ctx.log(f"  speed (cells): {label} {m}: first {out['first_cpu_s']:.2f} s CPU, later "
             f"{out['later_cpu_s']:.2f} s CPU")
     return out
 
 
-def _evaluate_row(ctx: Context) -> dict[str, Any]:
+def _evaluate_row(ctx: Context, plan: Any) -> dict[str, Any]:
     """``evaluate`` of a plan of the tracker cell in a new cell (nothing known) and again."""
-    from .._design import design
     from .._evaluate import evaluate
     from . import clear_memory_caches, fresh_caches
     from ..io import load_example
 
     model = load_example(TRACKER)
-    m = TRACKER_POSES
-    with fresh_caches(stop_background=True):
-        plan = design(model, m, seed=ctx.seed).plan
+    plan = np.asarray(plan, dtype=float)
+    m = plan.shape[0]
     n = REPEATS
     new, again = [], []
     for _ in range(n):
@@ -150,20 +153,18 @@ def _evaluate_row(ctx: Context) -> dict[str, Any]:
     return out
 
 
-def _fewest_row(ctx: Context, one_design_s: float | None) -> dict[str, Any]:
+def _fewest_row(ctx: Context, one_design_s: float, ref_rms_m: float) -> dict[str, Any]:
     """Fewest poses of the tracker cell for the position RMS its 30-pose plan reaches (x 1.1)."""
-    from .._design import design
     from .._fewest import fewest_poses
     from ..io import load_example
     from . import fresh_caches
 
     model = load_example(TRACKER)
-    with fresh_caches(stop_background=True):
-        ref = design(model, TRACKER_POSES, seed=ctx.seed).evaluation.task_rms_m
-    target = 1.1 * float(ref)
-    firsts, _, res, _ = _first_and_later(
-        ctx, lambda: fewest_poses(model, target_rms_m=target, seed=ctx.seed,
-                                  max_poses=TRACKER_POSES), first_only=True)
+    target = 1.1 * float(ref_rms_m)
+    with fresh_caches(stop_background=True):    # one first run: a sweep is many designs
+        res, t = _timed(lambda: fewest_poses(model, target_rms_m=target, seed=ctx.seed,
+                                             max_poses=TRACKER_POSES))
+    firsts = [t]
     t = float(np.median(firsts))
     out = {"case": "fewest poses, tracker cell, D", "robot": TRACKER, "target_rms_m": target,
            "poses": res.poses, "met": bool(res.met), "designs": len(res.sweep),
@@ -180,10 +181,10 @@ def run(ctx: Context) -> dict[str, Any]:
     rows = [_design_row(ctx, r) for r in DESIGN_ROWS if r[5] == ctx.quick]
     out: dict[str, Any] = {"numpy_unit_cpu_s": unit, "designs": rows, "evaluate": None,
                            "fewest": None}
-    if not ctx.quick:               # the quick run: one small design, first and later
-        out["evaluate"] = _evaluate_row(ctx)
-        one = next((r["first_cpu_s"] for r in rows if r["robot"] == TRACKER), None)
-        out["fewest"] = _fewest_row(ctx, one)
+    tracker = next((r for r in rows if r["robot"] == TRACKER), None)
+    if tracker is not None:         # the quick run: one small design, first and later
+        out["evaluate"] = _evaluate_row(ctx, tracker["plan_q"])
+        out["fewest"] = _fewest_row(ctx, tracker["first_cpu_s"], tracker["first"]["task_rms_m"])
     out["numpy_unit_cpu_s_after"] = numpy_unit()
     return out
 
@@ -222,7 +223,7 @@ def markdown(d: dict[str, Any]) -> str:
     if fw:
         lines += ["", f"Fewest poses in the tracker cell for a position RMS of "
                   f"{fw['target_rms_m'] * 1e3:.4f} mm: {fw['poses']} poses ({fw['designs']} designs), "
-                  f"first run {fmt(fw['first_cpu_s'], '.2f')} s CPU ({_x(fw['first_cpu_s'], unit)} x numpy, "
+                  f"first run (one) {fmt(fw['first_cpu_s'], '.2f')} s CPU ({_x(fw['first_cpu_s'], unit)} x numpy, "
                   f"{fmt(fw['of_one_design'], '.2f')} x one first-run design of {TRACKER_POSES} poses; "
                   f"target {fw['target']})."]
     return "\n".join(lines)

@@ -40,6 +40,9 @@ def test_quick_suite_runs_every_section_end_to_end(tmp_path: Path) -> None:
     assert [round(x, 2) for x in t1["columns"]["proposed"]["dq_mdeg"]] == t1["paper"]["proposed"]["dq_mdeg"]
     cells = json.loads((out / "results" / "cells.json").read_text())
     assert cells["cases"] and all(r["feasible_fraction"] == 1.0 for c in cells["cases"] for r in c["rows"])
+    timed = json.loads((out / "results" / "speed.json").read_text())["cells"]
+    assert timed["designs"] and all(d[k]["feasible"] and d[k]["box_d_eff"] <= 1.0 + 1e-9
+                                    for d in timed["designs"] for k in ("first", "later"))
     rows = json.loads((out / "results" / "ordering.json").read_text())["rows"]
     in_cells = [r for r in rows if r["cell"]]
     assert in_cells and all(r["plan"] == "random feasible" and r["status"] != "infeasible" for r in in_cells)
