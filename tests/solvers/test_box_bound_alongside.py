@@ -39,6 +39,7 @@ def fresh(monkeypatch, tmp_path):  # noqa: ANN201
     monkeypatch.setenv(CB.CACHE_ENV, str(tmp_path))
     monkeypatch.setattr(CB, "_MEMORY", {})
     monkeypatch.setattr(CB, "_KNOWN", {})
+    monkeypatch.setattr(CB, "_compile_now", lambda model: None)   # no compiler for a stand-in
     return monkeypatch
 
 
