@@ -29,13 +29,16 @@ numbers equal the design's.
 
 The certified relaxation takes seconds for a 6-joint arm, so it is cached the same way:
 keyed by a fingerprint of the model (its weighted Jacobian at fixed probe poses, which holds
-the kinematics and the noise, its joint limits, parameters and measuring cell), the pose
-count and the prior (the user's cache folder, or the folder the environment variable
-``OPTDESIGN_CACHE_DIR`` names; never inside the package).
+the kinematics and the noise, its joint limits, parameters and measuring cell) and the prior
+(the user's cache folder, or the folder the environment variable ``OPTDESIGN_CACHE_DIR``
+names; never inside the package). Without a prior the relaxation does not depend on the pose
+count (its weights sum to one): it is kept once, for one pose, and restated for every count,
+as :mod:`optdesign.solvers.relax_cache` does for ``auto``; with a prior, per pose count.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -47,7 +50,7 @@ from .models import KinematicModel
 from .models.base import model_fingerprint as fingerprint
 
 __all__ = ["certified_bounds", "feasible_estimate", "report_bounds", "keep_relax_certificate",
-           "model_fingerprint", "CACHE_ENV", "SEED"]
+           "model_fingerprint", "CACHE_ENV", "SEED", "PendingBoxBound", "BOX_WAIT_S"]
 
 #: The seed of the candidates, as ``design(..., method="relax", seed=SEED)``.
 SEED = 0
@@ -87,20 +90,60 @@ def _relax_crit(criterion: Any) -> C.Criterion:
 
 def _relax_bounds(model: KinematicModel, m: int, prior: Any = None, criterion: Any = None
                   ) -> C.Bounds:
-    """The bounds ``design(model, m, method="relax", seed=SEED)`` reports, with ``prior`` fixed."""
-    from .candidates import CandidateSettings
-    from .solvers.candidate import bound_kind, box_design
+    """The bounds ``design(model, m, method="relax", seed=SEED)`` reports, with ``prior`` fixed.
 
-    # The bounds are fixed before the exact design and its polish: skip the polish.
+    Its certified relaxation alone: the exact design and its polish that follow in ``relax``
+    do not change them.
+    """
+    from .candidates import CandidateSettings
+    from .solvers.candidate import bound_kind, box_relaxation
+
     st_fast = CandidateSettings.from_options({"polish": False}, "evaluate")
-    out, source = box_design(model, m, _relax_crit(criterion), st_fast,
-                             np.random.default_rng(SEED), "relax", prior=prior, where="evaluate")
+    box, source = box_relaxation(model, m, _relax_crit(criterion), st_fast,
+                                 np.random.default_rng(SEED), prior=prior, where="evaluate")
+    b = box.bounds(m)
     kind = bound_kind(source)
     if prior is not None:
         source = "augmentation (prior information fixed)" if source == "relaxation" else \
             f"augmentation (prior information fixed), {source}"
-    return C.Bounds(out.bounds.log_det_max, out.bounds.a_min, source, dict(out.bounds.linear_min),
-                    kind=kind)
+    return C.Bounds(b.log_det_max, b.a_min, source, dict(b.linear_min), kind=kind)
+
+
+def _restated(b: C.Bounds, k0: float, k: float, p: int) -> C.Bounds:
+    """Bounds ``b`` of every plan of ``k0`` poses restated for ``k`` poses, without a prior:
+    the relaxation's weights sum to one, so k poses scale its information by k (D: ``+ p log
+    (k / k0)``, A and linear criteria: ``* k0 / k``)."""
+    r = k0 / float(k)
+    return C.Bounds(b.log_det_max + p * math.log(k / k0), b.a_min * r, b.source,
+                    {n: v * r for n, v in b.linear_min.items()}, dict(b.sources), b.kind,
+                    dict(b.kinds))
+
+
+def _bound_key(model: KinematicModel, m: int, prior: Any, criterion: Any, *extra: Any
+               ) -> tuple[str, bool]:
+    """(the cache key of :func:`_bounds_for`'s figures, whether they are kept for one pose)."""
+    w = _digest(getattr(criterion, "W", None))
+    if prior is not None:
+        return model_fingerprint(model, m, *extra, _digest(prior), w), False
+    return model_fingerprint(model, 1, *extra, "per pose", w), True
+
+
+def _bounds_for(model: KinematicModel, m: int, prior: Any, criterion: Any, *extra: Any,
+                cached_only: bool = False) -> C.Bounds | None:
+    """The relaxation bounds of :func:`_relax_bounds` for m poses, cached.
+
+    Without a prior they are kept once per model (its cell included) and criterion, for one
+    pose (:func:`_restated`), and restated for every m: a sweep over pose counts, or a design
+    and the ``evaluate`` of a plan of another size, relax once. With a prior (measured poses,
+    tolerances) the bound depends on m through ``M0 / m``: kept per m.
+    """
+    key, per_pose = _bound_key(model, m, prior, criterion, *extra)
+    if not per_pose:
+        return _cached(key, None if cached_only else
+                       (lambda: _relax_bounds(model, m, prior, criterion)))
+    b = _cached(key, None if cached_only else
+                (lambda: _restated(_relax_bounds(model, m, None, criterion), m, 1, model.n_params)))
+    return None if b is None else _restated(b, 1, m, model.n_params)
 
 
 def _to_json(b: C.Bounds | None) -> dict[str, Any] | None:
@@ -154,12 +197,7 @@ def certified_bounds(model: KinematicModel, m: int, prior: Any = None,
     if prior is None and m * model.n_meas < model.n_params:
         return None
     box = model if model.cell is None else model.with_setup(cell=None)
-    return C.tightest(closed, _cached(_certificate_key(box, m, prior, criterion), None if cached_only
-                                      else (lambda: _relax_bounds(box, m, prior, criterion))))
-
-
-def _certificate_key(box: KinematicModel, m: int, prior: Any, criterion: Any) -> str:
-    return model_fingerprint(box, m, _digest(prior), _digest(getattr(criterion, "W", None)))
+    return C.tightest(closed, _bounds_for(box, m, prior, criterion, cached_only=cached_only))
 
 
 #: The options of ``relax`` that leave its bounds as the certificate's (it skips the polish).
@@ -178,10 +216,12 @@ def keep_relax_certificate(model: KinematicModel, m: int, prior: Any, criterion:
     proven = bounds.only(C.PROVEN)
     if proven is None or proven.value("D") is None or proven.value("A") is None:
         return
-    key = _certificate_key(model, m, prior, criterion)
+    key, per_pose = _bound_key(model, m, prior, criterion)
     if key not in _MEMORY:
         b = C.Bounds(proven.log_det_max, proven.a_min, proven.source, dict(proven.linear_min),
                      kind=C.PROVEN)
+        if per_pose:      # kept as the bound of one pose, restated for every m
+            b = _restated(b, m, 1, model.n_params)
         _MEMORY[key] = b
         cache.write("bounds", key, _to_json(b) or {})
 
@@ -194,9 +234,8 @@ def feasible_estimate(model: KinematicModel, m: int, prior: Any = None,
 
     if model.cell is None:
         return None
-    key = model_fingerprint(model, m, "cell", _digest(prior), _digest(getattr(criterion, "W", None)))
     try:
-        b = _cached(key, lambda: _relax_bounds(model, m, prior, criterion))
+        b = _bounds_for(model, m, prior, criterion, "cell")
     except OptdesignError:
         return None        # too few feasible poses to relax over: the plan's own widen it
     if b is None:
@@ -300,3 +339,111 @@ def _clear_memory() -> None:
     """Forget the in-memory caches (tests)."""
     _MEMORY.clear()
     _KNOWN.clear()
+
+
+#: Longest wait (s), at the end of a design in a cell, for the proven box bound computed
+#: beside it (:class:`PendingBoxBound`); then the result reports the estimate alone and says so.
+BOX_WAIT_S = 300.0
+
+
+def _box_main(conn: Any, model: KinematicModel, m: int, prior: Any, criterion: Any) -> None:
+    """The forked process: the proven box bound's cached figures, sent back (and stored on disk)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the caller stops it (Ctrl-C reaches both)
+    try:
+        box = model if model.cell is None else model.with_setup(cell=None)
+        _compile_now(box)
+        certified_bounds(model, m, prior, criterion)
+        key, _ = _bound_key(box, m, prior, criterion)
+        conn.send(("ok", key, _MEMORY.get(key)))
+    except BaseException:  # noqa: BLE001 - the caller computes it itself and sees the error
+        conn.send(("failed", None, None))
+    finally:
+        conn.close()
+
+
+def _compile_now(model: KinematicModel) -> None:
+    """The robot's pose kernels, compiled here (their quick stage, about a second) unless on
+    disk or being built: the box bound's local searches call them thousands of times, several
+    times faster compiled than in CasADi's virtual machine. Nothing when CasADi is missing."""
+    try:
+        from .kernels import compiled
+        from .kernels.pose import pose_functions
+
+        compiled.kernels(model, pose_functions(model), now=True)
+    except (ImportError, AttributeError, NotImplementedError):
+        pass
+
+
+class PendingBoxBound:
+    """The proven box bound of a design in a cell (:func:`certified_bounds`), computed in a
+    forked process on a spare core while the design searches (Linux, two or more cores;
+    otherwise nothing starts and :func:`report_bounds` computes it when asked, as before).
+
+    :meth:`wait` puts the result where :func:`certified_bounds` finds it; it returns False
+    when the process did not finish within its time limit (the bound is then not known).
+    """
+
+    def __init__(self, model: KinematicModel, m: int, prior: Any, criterion: Any) -> None:
+        import warnings
+
+        from .solvers.relax_cache import _spare_core
+
+        self._proc, self._conn = None, None
+        if not _spare_core() or certified_bounds(model, m, prior, criterion, cached_only=True) \
+                is not None or (prior is None and m * model.n_meas < model.n_params):
+            return
+        import multiprocessing as mp
+
+        fork = mp.get_context("fork")
+        self._conn, child = fork.Pipe(duplex=False)
+        try:
+            self._proc = fork.Process(target=_box_main, args=(child, model, m, prior, criterion),
+                                      daemon=True, name="optdesign-box-bound")
+            with warnings.catch_warnings():
+                # As for the relaxation beside auto's search (solvers.relax_cache): the threads
+                # of this process are BLAS pools, restarted around the fork.
+                warnings.filterwarnings("ignore", r".*multi-threaded.*fork", DeprecationWarning)
+                self._proc.start()
+        except OSError:                  # no process to be had: computed when asked
+            self._proc = None
+        finally:
+            child.close()
+
+    @property
+    def alongside(self) -> bool:
+        """Whether a process computes the bound beside the caller."""
+        return self._proc is not None
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait up to ``timeout`` s (default :data:`BOX_WAIT_S`) and keep what the process
+        sent; False when it was still computing (it is then stopped)."""
+        if self._proc is None:
+            return True
+        got = None
+        try:
+            if self._conn.poll(BOX_WAIT_S if timeout is None else max(0.0, float(timeout))):
+                got = self._conn.recv()
+        except (EOFError, OSError):      # the process died: computed when asked
+            got = ("failed", None, None)
+        finally:
+            self.cancel(wait=got is not None)
+        if got is None:
+            return False
+        if got[0] == "ok" and got[2] is not None:
+            _MEMORY[got[1]] = got[2]
+        return True
+
+    def cancel(self, wait: bool = False) -> None:
+        """Stop the process (if any) and release it; ``wait``: let it exit by itself first."""
+        if self._proc is not None:
+            if wait:
+                self._proc.join(5.0)
+            if self._proc.is_alive():
+                self._proc.terminate()
+            self._proc.join()
+            self._proc = None
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
