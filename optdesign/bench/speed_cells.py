@@ -90,9 +90,10 @@ def _first_and_later(ctx: Context, run: Callable[[], Any]
     n = 1 if ctx.quick else REPEATS
     firsts, laters, first_out, last = [], [], None, None
     for i in range(n):
-        # every first run but the last stops its background builds (a later run waits for them)
+        # every first run but the last stops its background builds (a later run waits for them);
+        # a quick run's later run reads what is ready, so its builds are stopped, not waited for
         keep = i == n - 1
-        with fresh_caches(stop_background=not keep):
+        with fresh_caches(stop_background=ctx.quick or not keep):
             out, t = _timed(run)
             firsts.append(t)
             first_out = out if first_out is None else first_out

@@ -34,7 +34,9 @@ def test_quick_suite_runs_every_section_end_to_end(tmp_path: Path) -> None:
     assert "Failed sections" not in report and "report writer of this section failed" not in report
     for name in bench.SECTIONS:
         data = json.loads((out / "results" / f"{name}.json").read_text())
-        assert data["quick"] is True and data["elapsed_s"] > 0 and data["cpu_s"] > 0, name
+        # a section a quick run skips whole says why and has no rows (cells_real: minutes per arm)
+        skipped = bool(data.get("skipped")) and not data.get("rows")
+        assert data["quick"] is True and data["elapsed_s"] > 0 and (skipped or data["cpu_s"] > 0), name
         assert f"## {bench._module(name).TITLE}" in report
     t1 = json.loads((out / "results" / "table1.json").read_text())
     assert [round(x, 2) for x in t1["columns"]["proposed"]["dq_mdeg"]] == t1["paper"]["proposed"]["dq_mdeg"]
