@@ -137,7 +137,7 @@ def _case(model: Any, q: NDArray[np.float64], ctx: Context) -> dict[str, Any]:
 def run(ctx: Context) -> dict[str, Any]:
     from ..io import load_example
 
-    sizes = (12, 20) if ctx.quick else SIZES
+    sizes = (12,) if ctx.quick else SIZES
     out: dict[str, Any] = {"name": NAME, "sizes": list(sizes), "rows": [], "skipped": []}
     for name in _robots():
         model = load_example(name)
