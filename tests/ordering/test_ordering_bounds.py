@@ -75,7 +75,9 @@ def test_ctrl_c_during_lkh_ends_the_run_within_a_second(tmp_path: Path) -> None:
     out.write_text("old\n")
     proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(tmp_path / "p.csv"), str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "OPTDESIGN_CACHE_DIR": "off"})
+                            env={**os.environ, "OPTDESIGN_CACHE_DIR": "off"},
+                            # a test worker may run with SIGINT ignored, which a child inherits
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert proc.stdout.readline().strip() == "ready"
     time.sleep(2.0)  # the move times take milliseconds: LKH is running by now
     assert proc.poll() is None
